@@ -1,0 +1,130 @@
+"""Sub-pixel edge location along given normals, for the targets' own use.
+
+The Gaussian fit of paper 001, sec. 2 step 2 (eq. 1): across an edge the first
+derivative of the grey profile is close to a Gaussian whose mean is the edge. Each
+point's profile is sampled along its normal with bicubic interpolation, differentiated,
+and ``ln g`` is fitted by a parabola with weights ``g²`` (Caruana's weighted Gaussian
+fit, which is the least-squares fit of the Gaussian in the linearised, noise-weighted
+form), all points at once.
+
+This is kept local to the targets so that target centres do not depend on the
+measurement edge engine's settings; it accepts 8/16-bit or float images.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+__all__ = ["as_float_image", "refine_along_normals", "sample_image"]
+
+
+def as_float_image(image: np.ndarray) -> np.ndarray:
+    """Grey float32 copy of an 8/16-bit or float image (colour is averaged to grey)."""
+    img = np.asarray(image)
+    if img.ndim == 3:
+        if img.shape[2] == 4:
+            img = img[..., :3]
+        img = img.astype(np.float32).mean(axis=2)
+    if img.ndim != 2:
+        raise ValueError(f"expected a 2-D grey image, got shape {np.asarray(image).shape}")
+    return np.ascontiguousarray(img, dtype=np.float32)
+
+
+def sample_image(img: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Bicubic samples of a float32 image at points ``(..., 2)`` (px, origin at the
+    centre of the top-left pixel); outside the image the border is replicated."""
+    xy = np.asarray(xy, dtype=np.float32)
+    shape = xy.shape[:-1]
+    flat = xy.reshape(-1, 2)
+    n = flat.shape[0]
+    if n == 0:
+        return np.zeros(shape, dtype=np.float64)
+    # cv2.remap takes at most SHRT_MAX columns per row: lay the samples out in rows
+    width = 4096
+    rows = (n + width - 1) // width
+    pad = rows * width - n
+    mx = np.concatenate([flat[:, 0], np.zeros(pad, np.float32)]).reshape(rows, width)
+    my = np.concatenate([flat[:, 1], np.zeros(pad, np.float32)]).reshape(rows, width)
+    out = cv2.remap(img, mx, my, interpolation=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REPLICATE)
+    return out.reshape(-1)[:n].astype(np.float64).reshape(shape)
+
+
+def refine_along_normals(
+    img: np.ndarray,
+    xy: np.ndarray,
+    normals: np.ndarray,
+    *,
+    half_px: float = 3.0,
+    step_px: float = 0.25,
+    fit_half_px: float = 1.75,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Move points to the grey-profile edge along their normals (dark -> bright).
+
+    Parameters
+    ----------
+    img : float32 grey image.
+    xy : (N, 2) starting points (px), within ``half_px`` of the edge.
+    normals : (N, 2) unit normals pointing from dark to bright.
+    half_px : search half-width along the normal.
+    step_px : profile sampling step.
+    fit_half_px : half-width of the samples around the derivative peak that enter the
+        Gaussian fit.
+
+    Returns
+    -------
+    xy_refined : (N, 2) edge points (px).
+    ok : (N,) bool, False where no clean peak was found (peak at the window's end,
+        non-positive contrast, or the fitted parabola not concave).
+    contrast : (N,) grey step across the edge (bright side minus dark side).
+    """
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    nrm = np.asarray(normals, dtype=np.float64).reshape(-1, 2)
+    n = len(xy)
+    if n == 0:
+        return xy.copy(), np.zeros(0, bool), np.zeros(0)
+    t = np.arange(-half_px, half_px + 1e-9, step_px)
+    P = xy[:, None, :] + t[None, :, None] * nrm[:, None, :]
+    prof = sample_image(img, P)  # (N, K)
+    g = np.zeros_like(prof)
+    g[:, 1:-1] = (prof[:, 2:] - prof[:, :-2]) / (2 * step_px)
+    k0 = np.argmax(g[:, 1:-1], axis=1) + 1
+    gmax = g[np.arange(n), k0]
+    K = len(t)
+    rel = t[None, :] - t[k0][:, None]  # sample offsets from the peak sample
+    gpos = np.maximum(g, 1e-12)
+    sel = (np.abs(rel) <= fit_half_px + 1e-9) & (g > 0.2 * gmax[:, None])
+    sel[:, 0] = False
+    sel[:, -1] = False
+    w = np.where(sel, gpos**2, 0.0)
+    lg = np.log(gpos)
+    # weighted LS parabola ln g = c0 + c1 r + c2 r²  (r relative to the peak sample)
+    r = rel
+    S0 = w.sum(1)
+    S1 = (w * r).sum(1)
+    S2 = (w * r**2).sum(1)
+    S3 = (w * r**3).sum(1)
+    S4 = (w * r**4).sum(1)
+    T0 = (w * lg).sum(1)
+    T1 = (w * lg * r).sum(1)
+    T2 = (w * lg * r**2).sum(1)
+    M = np.stack(
+        [np.stack([S0, S1, S2], -1), np.stack([S1, S2, S3], -1), np.stack([S2, S3, S4], -1)], -2
+    )
+    rhs = np.stack([T0, T1, T2], -1)
+    det = np.linalg.det(M)
+    good = np.abs(det) > 1e-18
+    sol = np.zeros((n, 3))
+    if np.any(good):
+        sol[good] = np.linalg.solve(M[good], rhs[good][..., None])[..., 0]
+    c1, c2 = sol[:, 1], sol[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        off = -c1 / (2 * c2)
+    ok = good & (c2 < 0) & (sel.sum(1) >= 3) & (k0 > 1) & (k0 < K - 2) & (gmax > 0)
+    ok &= np.abs(off) <= 2 * step_px + 1e-9 + 0.5
+    off = np.where(ok, off, 0.0)
+    pos = t[k0] + off
+    ok &= np.abs(pos) < half_px - step_px
+    contrast = prof[:, -1] - prof[:, 0]
+    ok &= contrast > 0
+    return xy + pos[:, None] * nrm, ok, contrast

@@ -1,0 +1,391 @@
+"""Circle-grid targets (paper 000, sec. 3): dark circles on a bright ground.
+
+Pipeline
+--------
+1. *Candidates*: the image is divided by its bright background (a grey closing, which
+   removes dark features smaller than the kernel, so uneven light cancels), thresholded
+   at Otsu's level, and the dark connected components become candidates; those touching
+   the image border (partial dots) are rejected, as are blobs whose contour is not an
+   ellipse that fills its own area.
+2. *Ordering*: a lattice is grown from the candidate nearest the median with local
+   basis vectors, then fitted by a homography from lattice indices to the image and
+   extended/pruned until stable. The perspective of a plane lattice is a homography,
+   so this copes with strong tilt (60°) and with grids partly outside the image; the
+   lattice extent must fit ``rows × cols``.
+3. *Centres*: each dot's edge is located to sub-pixel accuracy along the normals of its
+   coarse ellipse (Gaussian fit of the grey-level derivative, paper 001 sec. 2) and
+   fitted by the Halir–Flusser ellipse (paper 000, eqs. 6–7); the dot's centre is the
+   ellipse's centre. (That centre is *not* the projected circle centre under tilt; the
+   calibration removes that bias from the fitted conic and the estimated pose.)
+
+Indexing: ``col`` runs along the grid's x axis, ``row`` along its y axis (api-v1). The
+labelling is chosen so that the lattice axes are right-handed *in the image* (x axis
+roughly toward +u and y axis 90° clockwise from it on screen, as a printed grid seen
+from its printed side), with ``(0, 0)`` at the visible corner. A grid seen in full is
+labelled up to the symmetries of the pattern (which the pose absorbs).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from scipy.spatial import cKDTree
+
+from sheetgauge.core.ellipses import (
+    Ellipse,
+    EllipseFitError,
+    conic_normals,
+    ellipse_from_conic,
+    ellipse_points,
+    fit_ellipse,
+    fit_ellipse_conic,
+    sampson_distance,
+)
+from sheetgauge.core.targets._subpixel import as_float_image, refine_along_normals
+
+__all__ = [
+    "CircleGridNotFound",
+    "DarkCircle",
+    "GridDot",
+    "detect_circle_grid",
+    "detect_circles",
+    "fit_dot_ellipse",
+]
+
+
+class CircleGridNotFound(ValueError):
+    """No circle grid of the expected size could be found in an image."""
+
+
+@dataclass(frozen=True)
+class DarkCircle:
+    """One dark circle's image: sub-pixel ellipse centre and its fit."""
+
+    center_px: tuple[float, float]
+    ellipse: Ellipse = field(repr=False)
+    n_edge_points: int
+    residual_px: float  # RMS geometric distance of the edge points to the ellipse
+
+    def to_dict(self) -> dict:
+        return {
+            "center_px": [float(self.center_px[0]), float(self.center_px[1])],
+            "axes_px": [self.ellipse.a, self.ellipse.b],
+            "angle_deg": float(np.degrees(self.ellipse.angle)),
+            "n_edge_points": int(self.n_edge_points),
+            "residual_px": float(self.residual_px),
+        }
+
+
+@dataclass(frozen=True)
+class GridDot(DarkCircle):
+    """A dark circle with its place in the grid."""
+
+    row: int = 0
+    col: int = 0
+
+    def to_dict(self) -> dict:
+        d = super().to_dict()
+        d.update(row=int(self.row), col=int(self.col))
+        return d
+
+
+# ------------------------------------------------------------------------------------
+# candidates
+
+
+def _dark_mask(img: np.ndarray, max_dot_px: float | None) -> np.ndarray:
+    """Dark-on-bright foreground, robust to uneven light: ratio to a grey closing."""
+    h, w = img.shape
+    scale = 4 if min(h, w) >= 800 else (2 if min(h, w) >= 300 else 1)
+    small = cv2.resize(img, (w // scale, h // scale), interpolation=cv2.INTER_AREA) if scale > 1 else img
+    kd = max_dot_px if max_dot_px else min(h, w) / 6.0
+    k = int(max(5, kd / scale * 1.3)) | 1
+    ker = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+    bg = cv2.morphologyEx(small, cv2.MORPH_CLOSE, ker)
+    bg = cv2.GaussianBlur(bg, (0, 0), k / 4)
+    if scale > 1:
+        bg = cv2.resize(bg, (w, h), interpolation=cv2.INTER_LINEAR)
+    ratio = img / np.maximum(bg, 1e-3)
+    r8 = np.clip(ratio * 200.0, 0, 255).astype(np.uint8)
+    thr, _ = cv2.threshold(r8, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    return (r8 < thr).astype(np.uint8)
+
+
+@dataclass(frozen=True)
+class _Blob:
+    center: np.ndarray
+    ellipse: Ellipse
+    area: float
+
+
+def _blob_candidates(mask: np.ndarray, min_area: float, border_px: int = 2) -> list[_Blob]:
+    h, w = mask.shape
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    out: list[_Blob] = []
+    for c in contours:
+        area = cv2.contourArea(c)
+        if area < min_area or len(c) < 8:
+            continue
+        x, y, bw, bh = cv2.boundingRect(c)
+        if x <= border_px or y <= border_px or x + bw >= w - border_px or y + bh >= h - border_px:
+            continue  # a dot cut by the image border: its edge is not an ellipse
+        pts = c.reshape(-1, 2).astype(np.float64)
+        try:
+            e = fit_ellipse(pts)
+        except EllipseFitError:
+            continue
+        if e.b < 2.0 or e.a / e.b > 8.0:
+            continue
+        fill = area / (np.pi * e.a * e.b)
+        if not 0.75 < fill < 1.25:
+            continue
+        res = np.abs(sampson_distance(e.coeffs, pts))
+        if np.median(res) > 0.15 * e.b + 1.0:
+            continue
+        out.append(_Blob(center=e.center, ellipse=e, area=area))
+    return out
+
+
+# ------------------------------------------------------------------------------------
+# sub-pixel ellipse of one dot
+
+
+def fit_dot_ellipse(
+    img: np.ndarray, coarse: Ellipse, *, dark_inside: bool = True, n_points: int | None = None, iterations: int = 2
+) -> tuple[Ellipse, int, float]:
+    """Refine a coarse ellipse of a dark (or bright) disc to its sub-pixel edge.
+
+    Samples the coarse ellipse at ``n_points`` parameters, moves each point along the
+    conic normal to the Gaussian-fitted grey edge, rejects outliers (3.5 MAD of the
+    geometric residual) and refits by Halir–Flusser; repeats ``iterations`` times with
+    the refined ellipse. Returns ``(ellipse, n_points_used, rms_residual_px)``.
+    """
+    e = coarse
+    if n_points is None:
+        perim = np.pi * (3 * (e.a + e.b) - np.sqrt((3 * e.a + e.b) * (e.a + 3 * e.b)))
+        n_points = int(np.clip(perim * 1.5, 48, 2048))
+    t = np.linspace(0, 2 * np.pi, n_points, endpoint=False)
+    half = float(np.clip(0.25 * e.b, 2.0, 4.0))
+    used, rms = 0, np.inf
+    for it in range(iterations):
+        p = ellipse_points(e, t)
+        nrm = conic_normals(e.coeffs, p)  # outward
+        if not dark_inside:
+            nrm = -nrm
+        q, ok, _ = refine_along_normals(img, p, nrm, half_px=half if it == 0 else min(half, 2.5))
+        q = q[ok]
+        if len(q) < 12:
+            raise EllipseFitError("too few sub-pixel edge points on the dot")
+        c = fit_ellipse_conic(q)
+        r = sampson_distance(c, q)
+        mad = np.median(np.abs(r - np.median(r))) * 1.4826 + 1e-4
+        keep = np.abs(r - np.median(r)) < max(3.5 * mad, 0.05)
+        q = q[keep]
+        c = fit_ellipse_conic(q)
+        e = ellipse_from_conic(c)
+        used = len(q)
+        rms = float(np.sqrt(np.mean(sampson_distance(c, q) ** 2)))
+    return e, used, rms
+
+
+def detect_circles(
+    image: np.ndarray, *, min_area_px: float = 30.0, max_dot_px: float | None = None
+) -> list[DarkCircle]:
+    """Every whole dark circle in the image, with its sub-pixel ellipse centre
+    (no ordering). Circles cut by the image border are left out."""
+    img = as_float_image(image)
+    mask = _dark_mask(img, max_dot_px)
+    out: list[DarkCircle] = []
+    for b in _blob_candidates(mask, min_area_px):
+        try:
+            e, n, rms = fit_dot_ellipse(img, b.ellipse)
+        except EllipseFitError:
+            continue
+        out.append(DarkCircle(center_px=(float(e.center[0]), float(e.center[1])), ellipse=e, n_edge_points=n, residual_px=rms))
+    return out
+
+
+# ------------------------------------------------------------------------------------
+# lattice ordering
+
+
+def _homography_fit(ij: np.ndarray, uv: np.ndarray) -> np.ndarray | None:
+    if len(ij) < 4:
+        return None
+    H, _ = cv2.findHomography(ij.astype(np.float64), uv.astype(np.float64), 0)
+    return H
+
+
+def _apply_h(H: np.ndarray, ij: np.ndarray) -> np.ndarray:
+    p = np.column_stack([ij, np.ones(len(ij))]) @ H.T
+    return p[:, :2] / p[:, 2:3]
+
+
+def _grow_lattice(P: np.ndarray) -> dict[tuple[int, int], int]:
+    """Assign integer lattice coordinates to candidate centres ``P`` (M, 2)."""
+    M = len(P)
+    tree = cKDTree(P)
+    d, nn = tree.query(P, k=min(5, M))
+    spacing = np.median(d[:, 1])
+    seed = int(np.argmin(np.linalg.norm(P - np.median(P, axis=0), axis=1)))
+    # basis from the seed's nearest neighbours
+    nb = [int(k) for k, dd in zip(nn[seed, 1:], d[seed, 1:]) if dd < 1.8 * d[seed, 1]]
+    if len(nb) < 2:
+        return {}
+    e1 = P[nb[0]] - P[seed]
+    best, e2 = 0.0, None
+    for k in nb[1:]:
+        v = P[k] - P[seed]
+        s = abs(e1[0] * v[1] - e1[1] * v[0]) / (np.linalg.norm(e1) * np.linalg.norm(v))
+        if s > best:
+            best, e2 = s, v
+    if e2 is None or best < 0.3:
+        return {}
+    # orient: e1 closest to +u, e2 right-handed in the image (det > 0 with v down)
+    if abs(e2[0]) > abs(e1[0]):
+        e1, e2 = e2, e1
+    if e1[0] < 0:
+        e1 = -e1
+    if e1[0] * e2[1] - e1[1] * e2[0] < 0:
+        e2 = -e2
+    assigned: dict[tuple[int, int], int] = {(0, 0): seed}
+    used = {seed}
+    basis = {(0, 0): (e1, e2)}
+    queue = [(0, 0)]
+    while queue:
+        ij = queue.pop(0)
+        p = P[assigned[ij]]
+        b1, b2 = basis[ij]
+        for di, dj, vec in ((1, 0, b1), (-1, 0, -b1), (0, 1, b2), (0, -1, -b2)):
+            nij = (ij[0] + di, ij[1] + dj)
+            if nij in assigned:
+                continue
+            pred = p + vec
+            dd, k = tree.query(pred)
+            if dd < 0.3 * np.linalg.norm(vec) and int(k) not in used:
+                assigned[nij] = int(k)
+                used.add(int(k))
+                # local basis: the step just taken replaces the corresponding vector
+                step = P[int(k)] - p
+                if di:
+                    basis[nij] = (step * di, b2)
+                else:
+                    basis[nij] = (b1, step * dj)
+                queue.append(nij)
+    # homography consolidation: predict every lattice site near the assigned ones
+    for _ in range(4):
+        keys = np.array(list(assigned.keys()), dtype=np.float64)
+        idx = np.array([assigned[tuple(k)] for k in keys.astype(int)])
+        H = _homography_fit(keys, P[idx])
+        if H is None:
+            break
+        i0, j0 = keys.min(0).astype(int) - 1
+        i1, j1 = keys.max(0).astype(int) + 1
+        gi, gj = np.meshgrid(np.arange(i0, i1 + 1), np.arange(j0, j1 + 1), indexing="ij")
+        sites = np.column_stack([gi.ravel(), gj.ravel()]).astype(np.float64)
+        pred = _apply_h(H, sites)
+        # local spacing at each site
+        loc = np.linalg.norm(_apply_h(H, sites + [1, 0]) - pred, axis=1)
+        loc2 = np.linalg.norm(_apply_h(H, sites + [0, 1]) - pred, axis=1)
+        tol = 0.25 * np.minimum(loc, loc2)
+        dd, kk = tree.query(pred)
+        ok = dd < tol
+        order = np.argsort(dd[ok])
+        new: dict[tuple[int, int], int] = {}
+        taken: set[int] = set()
+        for s, k in zip(sites[ok][order].astype(int), kk[ok][order]):
+            if int(k) in taken:
+                continue
+            taken.add(int(k))
+            new[(int(s[0]), int(s[1]))] = int(k)
+        if new == assigned:
+            break
+        assigned = new
+        if len(assigned) < 4:
+            break
+    return assigned
+
+
+def detect_circle_grid(
+    image: np.ndarray,
+    rows: int = 7,
+    cols: int = 7,
+    *,
+    min_area_px: float = 30.0,
+    max_dot_px: float | None = None,
+    min_fraction: float = 0.5,
+) -> list[GridDot]:
+    """Find and order a ``rows × cols`` grid of dark circles; sub-pixel centres.
+
+    Returns the visible dots with their ``row``/``col`` (a grid partly outside the image
+    gives the visible part, at least ``min_fraction`` of the dots and 3 rows and
+    columns). Raises :class:`CircleGridNotFound` with the reason otherwise.
+    """
+    img = as_float_image(image)
+    h, w = img.shape
+    mask = _dark_mask(img, max_dot_px)
+    blobs = _blob_candidates(mask, min_area_px)
+    if len(blobs) < 9:
+        raise CircleGridNotFound(
+            f"found {len(blobs)} whole dark circles, a {rows}x{cols} grid needs at least "
+            f"{max(9, int(np.ceil(min_fraction * rows * cols)))}: is the grid in view, in focus and lit from behind?"
+        )
+    P = np.array([b.center for b in blobs])
+    # the grid's dots have similar sizes: keep the dominant size class
+    areas = np.array([b.area for b in blobs])
+    med = np.median(areas)
+    keep = (areas > med / 6) & (areas < med * 6)
+    idx_map = np.nonzero(keep)[0]
+    assigned = _grow_lattice(P[keep])
+    assigned = {k: int(idx_map[v]) for k, v in assigned.items()}
+    if len(assigned) < 9:
+        raise CircleGridNotFound("the dark circles found do not form a regular grid")
+    keys = np.array(list(assigned.keys()))
+    ni = keys[:, 0].max() - keys[:, 0].min() + 1
+    nj = keys[:, 1].max() - keys[:, 1].min() + 1
+    # lattice axis 0 (~ +u) is the grid's x (columns); swap for a non-square grid if needed
+    if ni <= cols and nj <= rows:
+        pass
+    elif ni <= rows and nj <= cols:
+        # rotate 90° keeping handedness: (i, j) -> (j, -i)
+        assigned = {(j, -i): k for (i, j), k in assigned.items()}
+        keys = np.array(list(assigned.keys()))
+    else:
+        raise CircleGridNotFound(
+            f"the dots form a {ni}x{nj} lattice, larger than the expected {cols}x{rows}: "
+            "check the target's rows/cols or remove other dark circles from view"
+        )
+    n_exp = rows * cols
+    if len(assigned) < max(9, min_fraction * n_exp):
+        raise CircleGridNotFound(
+            f"only {len(assigned)} of the {n_exp} grid dots are visible whole (at least "
+            f"{int(np.ceil(min_fraction * n_exp))} needed)"
+        )
+    keys = np.array(list(assigned.keys()))
+    if len(np.unique(keys[:, 0])) < 3 or len(np.unique(keys[:, 1])) < 3:
+        raise CircleGridNotFound("the visible dots span fewer than 3 rows or columns")
+    kmin = keys.min(0)
+    dots: list[GridDot] = []
+    for (i, j), k in sorted(assigned.items(), key=lambda kv: (kv[0][1], kv[0][0])):
+        try:
+            e, n, rms = fit_dot_ellipse(img, blobs[k].ellipse)
+        except EllipseFitError:
+            continue
+        dots.append(
+            GridDot(
+                center_px=(float(e.center[0]), float(e.center[1])),
+                ellipse=e,
+                n_edge_points=n,
+                residual_px=rms,
+                row=int(j - kmin[1]),
+                col=int(i - kmin[0]),
+            )
+        )
+    return dots
+
+
+def grid_is_complete(dots: list[GridDot], rows: int, cols: int) -> bool:
+    """True when every dot of the ``rows × cols`` grid was found."""
+    return len({(d.row, d.col) for d in dots}) == rows * cols
