@@ -146,7 +146,7 @@ class LineDevice:
             if chunk:
                 buf += chunk
                 end = buf.find(self.eol)
-                if end >= 0:
+                if 0 <= end <= MAX_LINE_BYTES:
                     return bytes(buf[:end]).rstrip(b"\r")
                 if len(buf) > MAX_LINE_BYTES:
                     raise self._error(
