@@ -1,0 +1,725 @@
+"""Sub-pixel edges: Canny for the coarse pixels, then a 1-D fit across every edge.
+
+The chain (paper 000, sec. 2)
+-----------------------------
+1. **Coarse edges** (paper 000, sec. 2.1): ``cv2.Canny`` with hysteresis thresholds
+   derived from the image itself (:func:`canny_thresholds`): a backlit image has a
+   strongly bimodal histogram, so Otsu's split gives the two grey levels and their
+   difference ``C`` (the edge contrast); the Sobel response of a blurred step of
+   contrast ``C`` is about ``8 C / (sqrt(2 pi) sigma)`` (3x3 Sobel = 8 x the central
+   derivative), so ``high = 0.8 C`` still catches edges blurred to ``sigma`` ~ 4 px, and
+   both thresholds are kept well above the gradient noise (robust noise estimate).
+   16-bit input is scaled to 8 bit for Canny only; the refinement reads the original.
+2. **Normals**: the image gradient at each coarse pixel (5x5 Sobel), unit length,
+   pointing from dark to bright.
+3. **Sub-pixel refinement** of *every* coarse pixel ``p`` along its normal ``n``: a
+   profile ``g_k = I(p + u_k n)``, ``u_k = -R..R`` (step 1 px), is sampled by bilinear
+   interpolation (vectorised gathers, no loop per point) and one of the refiners below
+   returns the edge offset ``t``; the edge point is ``p + t n``.
+
+Refiners (``refiner=``)
+-----------------------
+``"erf"`` (default)
+    Least-squares fit of the blurred-step model ``g(u) = A + B Phi((u - t) / s)``
+    (``Phi`` the standard normal CDF) with the grey levels ``A``, ``A + B`` and the blur
+    ``s`` free: the maximum-likelihood estimate under Gaussian noise for a Gaussian PSF,
+    so it reaches the Cramér–Rao bound (see ``benchmarks/bench_edges.py``).  Batched
+    Gauss–Newton, started from the moment estimate.  ``s`` is the edge's blur
+    (PSF sigma combined with pixel integration), reported as ``sigma_px``.
+``"cubic"``
+    Paper 000, sec. 2.2, eq. 4: least-squares cubic ``f(u) = a u^3 + b u^2 + c u + d``
+    on the grey profile; the edge is its inflection ``f'' = 0``: ``u = -b / (3a)``.
+``"gaussian"``
+    Paper 001, sec. 2, eq. 1: a Gaussian ``k / sqrt(2 pi s^2) exp(-(x - mu)^2 / 2 s^2)``
+    fitted (least squares) to the first differences of the profile; the edge is ``mu``.
+``"moments"``
+    Tabatabai & Mitchell (1984) grey-level moments: the first three sample moments of
+    the profile determine an ideal step (levels ``h1 < h2``, dark fraction ``p1``); the
+    edge is where the dark fraction ends (one of paper 001, Table 1's methods).
+``"spline"``
+    Natural cubic-spline interpolation of the profile; the edge is the zero of the
+    spline's second derivative (the steepest point) nearest the profile centre (paper
+    001, Table 1).
+
+Curvature (where it is corrected)
+---------------------------------
+Under a Gaussian blur ``sigma`` the 50 % level of a disc of radius ``R`` lies about
+``sigma^2 / (2 R)`` *inside* its edge (towards the centre of curvature), whatever the
+disc's polarity.  Every edge point carries ``curvature`` (1/px, the divergence of the
+unit normal field, positive where the dark side is convex) and ``sigma_px``;
+:func:`curvature_bias_px` gives the shift and :func:`correct_curvature` moves points by
+``(sigma^2 / 2) kappa n``.  ``detect_edges`` does *not* apply it (a local curvature
+estimate is noisy): a circle fit should use its fitted radius with
+:func:`curvature_bias_px` (as ``benchmarks/bench_edges.py`` does), or call
+:func:`correct_curvature` with that radius.
+
+Conventions: pixel origin at the centre of the top-left pixel (``core/camera.py``);
+``xy`` columns are ``(x, y)`` = (column, row).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import cv2
+import numpy as np
+from scipy.special import ndtr
+
+__all__ = [
+    "EdgePoints",
+    "EdgeError",
+    "REFINERS",
+    "canny_thresholds",
+    "coarse_edges",
+    "correct_curvature",
+    "curvature_bias_px",
+    "detect_edges",
+    "refine_edges",
+    "sample_profiles",
+]
+
+REFINERS = ("erf", "cubic", "gaussian", "moments", "spline")
+DEFAULT_REFINER = "erf"
+
+_SQRT2PI = np.sqrt(2.0 * np.pi)
+
+
+class EdgeError(ValueError):
+    """Bad input to the edge engine (wrong image type, unknown refiner, ...)."""
+
+
+@dataclass(frozen=True)
+class EdgePoints:
+    """Sub-pixel edge points; every field is a numpy array with one row per point.
+
+    Attributes
+    ----------
+    xy : (N, 2) float64, sub-pixel position ``(x, y)`` in px.
+    normal : (N, 2) float64, unit gradient direction, pointing from dark to bright.
+    contrast : (N,) float64, grey step across the edge (bright - dark), input units.
+    residual : (N,) float64, RMS residual of the profile fit, input grey units.
+    sigma_px : (N,) float64, blur of the edge profile (Gaussian sigma along the normal,
+        PSF and pixel integration together), px.
+    pixel : (N, 2) int32, the coarse Canny pixel ``(x, y)`` the point was refined from.
+    chain : (N,) int32, 8-connected component of the Canny map the pixel belongs to
+        (``-1`` when not computed).
+    curvature : (N,) float64, local curvature of the edge, 1/px, ``div(n)``: positive
+        when the dark side is convex (a dark disc), negative for a bright disc (a hole).
+    """
+
+    xy: np.ndarray
+    normal: np.ndarray
+    contrast: np.ndarray
+    residual: np.ndarray
+    sigma_px: np.ndarray
+    pixel: np.ndarray
+    chain: np.ndarray
+    curvature: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.xy.shape[0])
+
+    def subset(self, mask: np.ndarray) -> "EdgePoints":
+        """The points selected by a boolean mask or an index array."""
+        return EdgePoints(**{f.name: getattr(self, f.name)[mask] for f in fields(self)})
+
+
+# --------------------------------------------------------------------------- input
+
+
+def _as_gray(image: np.ndarray) -> np.ndarray:
+    img = np.asarray(image)
+    if img.ndim == 3 and img.shape[2] == 1:
+        img = img[:, :, 0]
+    if img.ndim != 2:
+        raise EdgeError(f"expected a single-channel image, got shape {img.shape}")
+    if img.dtype not in (np.uint8, np.uint16, np.float32, np.float64):
+        raise EdgeError(f"unsupported image dtype {img.dtype} (use uint8, uint16 or float)")
+    if img.shape[0] < 8 or img.shape[1] < 8:
+        raise EdgeError(f"image too small for edge detection: {img.shape}")
+    return img
+
+
+def _to_canny8(img: np.ndarray) -> tuple[np.ndarray, float]:
+    """The 8-bit image Canny runs on, and the factor from input grey to its grey."""
+    if img.dtype == np.uint8:
+        return img, 1.0
+    sub = img[::4, ::4]
+    top = float(np.percentile(sub, 99.9))
+    lo = float(min(0.0, sub.min()))
+    if not np.isfinite(top) or top <= lo:
+        top = lo + 1.0
+    scale = 255.0 / (top - lo)
+    out = cv2.convertScaleAbs(img.astype(np.float32) if img.dtype == np.float64 else img,
+                              alpha=scale, beta=-lo * scale)
+    return out, scale
+
+
+def _otsu_levels(sample: np.ndarray) -> tuple[float, float, float]:
+    """Otsu split of an 8-bit sample: (threshold, dark mean, bright mean)."""
+    hist = np.bincount(sample.ravel(), minlength=256).astype(np.float64)
+    p = hist / max(hist.sum(), 1.0)
+    g = np.arange(256, dtype=np.float64)
+    w0 = np.cumsum(p)
+    m0 = np.cumsum(p * g)
+    mt = m0[-1]
+    w1 = 1.0 - w0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        between = (mt * w0 - m0) ** 2 / (w0 * w1)
+    between[~np.isfinite(between)] = -1.0
+    k = int(np.argmax(between))
+    dark = m0[k] / w0[k] if w0[k] > 0 else float(k)
+    bright = (mt - m0[k]) / w1[k] if w1[k] > 0 else float(k)
+    return float(k) + 0.5, float(dark), float(bright)
+
+
+def _noise_sigma8(img8: np.ndarray) -> float:
+    """Robust grey-noise sigma of an 8-bit image from horizontal pixel differences."""
+    rows = img8[:: max(1, img8.shape[0] // 256)].astype(np.int16)
+    d = np.abs(np.diff(rows, axis=1)).ravel()
+    med = float(np.median(d))
+    return max(med / (0.6745 * np.sqrt(2.0)), 0.5)
+
+
+def canny_thresholds(image: np.ndarray) -> tuple[float, float]:
+    """Hysteresis thresholds ``(low, high)`` for :func:`cv2.Canny` from the histogram.
+
+    They apply to the L2 magnitude of the 3x3 Sobel gradient of the 8-bit working image
+    (16-bit input scaled by ``255 / p99.9``). ``C`` = Otsu's bright mean - dark mean;
+    ``high = max(0.8 C, 21 sigma_n)``, ``low = max(0.4 C, 12 sigma_n)`` where
+    ``sigma_n`` is the robust pixel noise (the 3x3 Sobel of white noise has
+    ``sqrt(12) sigma_n`` per component, so these are ~6 and ~3.5 of its sigmas).
+    """
+    img8, _ = _to_canny8(_as_gray(image))
+    sample = img8[::4, ::4]
+    _, dark, bright = _otsu_levels(sample)
+    contrast = max(bright - dark, 1.0)
+    sn = _noise_sigma8(img8)
+    high = max(0.8 * contrast, 21.0 * sn)
+    low = max(0.4 * contrast, 12.0 * sn)
+    return float(min(low, high)), float(high)
+
+
+def coarse_edges(image: np.ndarray, canny_low: float | None = None,
+                 canny_high: float | None = None) -> np.ndarray:
+    """Canny edge pixels (paper 000, sec. 2.1) as an (N, 2) int32 array of ``(x, y)``."""
+    img = _as_gray(image)
+    img8, _ = _to_canny8(img)
+    if canny_low is None or canny_high is None:
+        lo, hi = canny_thresholds(img)
+        canny_low = lo if canny_low is None else canny_low
+        canny_high = hi if canny_high is None else canny_high
+    edges = cv2.Canny(img8, float(canny_low), float(canny_high), L2gradient=True)
+    nz = cv2.findNonZero(edges)
+    if nz is None:
+        return np.zeros((0, 2), np.int32)
+    return nz.reshape(-1, 2)
+
+
+# ------------------------------------------------------------------------ sampling
+
+# 5x5 stencils for the normals and the level-line curvature: smooth across (binomial),
+# derive along; each is divided by its response to the matching polynomial, so the
+# results are plain derivatives I_x, I_xx, I_xy of the (slightly smoothed) image.
+_D5 = np.array([-1.0, -2.0, 0.0, 2.0, 1.0])
+_S5 = np.array([1.0, 4.0, 6.0, 4.0, 1.0])
+_C5 = np.array([1.0, 0.0, -2.0, 0.0, 1.0])
+_O5 = np.arange(-2.0, 3.0)
+_X5, _Y5 = np.meshgrid(_O5, _O5)  # rows = y offsets, cols = x offsets
+_KX = np.outer(_S5, _D5)
+_KX = _KX / (_KX * _X5).sum()
+_KXX = np.outer(_S5, _C5)
+_KXX = _KXX / (_KXX * _X5**2 / 2.0).sum()
+_KXY = np.outer(_D5, _D5)
+_KXY = _KXY / (_KXY * _X5 * _Y5).sum()
+
+
+def _gather_patches(imgf: np.ndarray, pix: np.ndarray, half: int) -> np.ndarray:
+    """(N, 2h+1, 2h+1) patches around integer pixels (caller ensures they fit)."""
+    w = imgf.shape[1]
+    o = np.arange(-half, half + 1)
+    idx = (pix[:, 1, None, None] + o[None, :, None]) * w + (pix[:, 0, None, None] + o[None, None, :])
+    return imgf.ravel()[idx]
+
+
+def _gradients(imgf: np.ndarray, pix: np.ndarray):
+    """Unit normal (dark -> bright), gradient magnitude and level-line curvature
+    ``div(grad I / |grad I|) = (Ixx Iy^2 - 2 Ixy Ix Iy + Iyy Ix^2) / |grad I|^3`` at
+    integer pixels, from 5x5 stencils."""
+    p = _gather_patches(imgf, pix, 2).reshape(len(pix), 25)
+    k = np.stack([_KX.ravel(), _KX.T.ravel(), _KXX.ravel(), _KXX.T.ravel(), _KXY.ravel()], axis=1)
+    gx, gy, gxx, gyy, gxy = (p @ k).T
+    mag = np.hypot(gx, gy)
+    good = mag > 0
+    safe = np.where(good, mag, 1.0)
+    n = np.stack([gx / safe, gy / safe], axis=1)
+    kappa = (gxx * gy**2 - 2.0 * gxy * gx * gy + gyy * gx**2) / safe**3
+    return n, mag, np.where(good, kappa, 0.0), good
+
+
+def sample_profiles(image: np.ndarray, xy: np.ndarray, normals: np.ndarray,
+                    offsets: np.ndarray) -> np.ndarray:
+    """Grey profiles ``I(xy_i + u_k n_i)`` by bilinear interpolation, shape (N, K).
+
+    Exact float64 bilinear weights (``cv2.remap`` quantises positions to 1/32 px).
+    Points whose profile leaves the image read the clamped border.
+    """
+    imgf = np.asarray(image, dtype=np.float64) if image.dtype != np.float64 else image
+    h, w = imgf.shape
+    X = xy[:, 0, None] + offsets[None, :] * normals[:, 0, None]
+    Y = xy[:, 1, None] + offsets[None, :] * normals[:, 1, None]
+    np.clip(X, 0.0, w - 1.000001, out=X)
+    np.clip(Y, 0.0, h - 1.000001, out=Y)
+    x0 = X.astype(np.intp)
+    y0 = Y.astype(np.intp)
+    fx = X - x0
+    fy = Y - y0
+    flat = imgf.ravel()
+    i00 = y0 * w + x0
+    v00 = flat[i00]
+    v01 = flat[i00 + 1]
+    v10 = flat[i00 + w]
+    v11 = flat[i00 + w + 1]
+    top = v00 + fx * (v01 - v00)
+    bot = v10 + fx * (v11 - v10)
+    return top + fy * (bot - top)
+
+
+# ------------------------------------------------------------------------ refiners
+
+
+@dataclass(frozen=True)
+class _Fit:
+    t: np.ndarray
+    contrast: np.ndarray
+    sigma: np.ndarray
+    residual: np.ndarray
+    ok: np.ndarray
+
+
+def _solve_batched(JtJ: np.ndarray, Jtr: np.ndarray) -> np.ndarray:
+    """Solve N small SPD systems; singular ones give a zero step."""
+    n, p, _ = JtJ.shape
+    d = np.einsum("nii->ni", JtJ)
+    A = JtJ + (1e-9 * (d.max(axis=1) + 1e-30))[:, None, None] * np.eye(p)
+    try:
+        return np.linalg.solve(A, Jtr[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        out = np.zeros_like(Jtr)
+        det = np.linalg.det(A)
+        ok = np.abs(det) > 1e-300
+        if ok.any():
+            out[ok] = np.linalg.solve(A[ok], Jtr[ok][..., None])[..., 0]
+        return out
+
+
+def _refine_moments(P: np.ndarray, u: np.ndarray) -> _Fit:
+    """Tabatabai–Mitchell moment-preserving step on the K samples."""
+    K = P.shape[1]
+    m1 = P.mean(axis=1)
+    m2 = (P**2).mean(axis=1)
+    m3 = (P**3).mean(axis=1)
+    var = np.maximum(m2 - m1**2, 1e-300)
+    sd = np.sqrt(var)
+    skew = (m3 + 2.0 * m1**3 - 3.0 * m1 * m2) / sd**3
+    p1 = 0.5 * (1.0 + skew * np.sqrt(1.0 / (4.0 + skew**2)))
+    p2 = 1.0 - p1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h1 = m1 - sd * np.sqrt(p2 / p1)
+        h2 = m1 + sd * np.sqrt(p1 / p2)
+    step = u[1] - u[0]
+    t = u[0] - 0.5 * step + K * step * p1  # the dark run (first samples) covers p1*K
+    contrast = h2 - h1
+    # residual: RMS distance of the samples to the fitted step
+    model = np.where(u[None, :] < t[:, None], h1[:, None], h2[:, None])
+    res = np.sqrt(np.mean((P - model) ** 2, axis=1))
+    ok = np.isfinite(t) & (contrast > 0)
+    # blur: the step has none; estimate from the central slope like the cubic does
+    sig = _sigma_from_slope(P, u, t, contrast)
+    return _Fit(t, contrast, sig, res, ok)
+
+
+def _sigma_from_slope(P, u, t, contrast):
+    """Blur from the steepest finite difference: slope = C / (sqrt(2 pi) s)."""
+    d = np.diff(P, axis=1) / (u[1] - u[0])
+    slope = np.maximum(d.max(axis=1), 1e-30)
+    return contrast / (_SQRT2PI * slope)
+
+
+def _refine_cubic(P: np.ndarray, u: np.ndarray) -> _Fit:
+    """Paper 000, sec. 2.2, eq. 4: LSQ cubic, edge at the inflection -b / (3a)."""
+    V = np.vander(u, 4)  # columns u^3, u^2, u, 1
+    coef = P @ np.linalg.pinv(V).T  # (N, 4) = a, b, c, d
+    a, b, c, d = coef.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = -b / (3.0 * a)
+    fit = coef @ V.T
+    res = np.sqrt(np.mean((P - fit) ** 2, axis=1))
+    contrast = P[:, -2:].mean(axis=1) - P[:, :2].mean(axis=1)
+    slope = 3 * a * t**2 + 2 * b * t + c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sig = contrast / (_SQRT2PI * slope)
+    ok = np.isfinite(t) & (slope > 0) & (a < 0)
+    return _Fit(t, contrast, sig, res, ok)
+
+
+def _natural_spline_matrix(K: int, h: float) -> np.ndarray:
+    """Matrix M (K, K): second derivatives of the natural cubic spline = M @ values."""
+    A = np.zeros((K, K))
+    Bm = np.zeros((K, K))
+    A[0, 0] = A[-1, -1] = 1.0
+    for i in range(1, K - 1):
+        A[i, i - 1], A[i, i], A[i, i + 1] = 1.0, 4.0, 1.0
+        Bm[i, i - 1], Bm[i, i], Bm[i, i + 1] = 6 / h**2, -12 / h**2, 6 / h**2
+    return np.linalg.solve(A, Bm)
+
+
+def _refine_spline(P: np.ndarray, u: np.ndarray) -> _Fit:
+    """Natural cubic spline through the samples; edge at the zero of its second
+    derivative (linear between knots) in the steepest interval."""
+    K = P.shape[1]
+    h = u[1] - u[0]
+    M = P @ _natural_spline_matrix(K, h).T  # (N, K)
+    d = np.diff(P, axis=1)  # interval slopes
+    # candidate zero crossings, + to -, per interval
+    m0, m1 = M[:, :-1], M[:, 1:]
+    cross = (m0 > 0) & (m1 <= 0)
+    score = np.where(cross, d, -np.inf)
+    j = np.argmax(score, axis=1)
+    rows = np.arange(P.shape[0])
+    a0, a1 = m0[rows, j], m1[rows, j]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        frac = a0 / (a0 - a1)
+    t = u[j] + frac * h
+    ok = np.isfinite(score[rows, j]) & np.isfinite(t)
+    contrast = P[:, -2:].mean(axis=1) - P[:, :2].mean(axis=1)
+    # slope of the spline at t: from the interval's cubic
+    yj, yj1 = P[rows, j], P[rows, j + 1]
+    s = frac
+    slope = (yj1 - yj) / h - h / 6.0 * ((3 * (1 - s) ** 2 - 1) * a0 - (3 * s**2 - 1) * a1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sig = contrast / (_SQRT2PI * slope)
+    res = np.zeros(P.shape[0])  # an interpolant has no residual
+    return _Fit(t, contrast, sig, res, ok & (slope > 0))
+
+
+def _refine_gaussian(P: np.ndarray, u: np.ndarray, iters: int = 6) -> _Fit:
+    """Paper 001, eq. 1: Gaussian LSQ fit to the first differences of the profile."""
+    D = np.diff(P, axis=1)
+    x = 0.5 * (u[1:] + u[:-1])
+    h = u[1] - u[0]
+    # start: Caruana's weighted log-parabola on the positive differences
+    pos = D > 0
+    w = np.where(pos, D, 0.0) ** 2
+    L = np.log(np.where(pos, D, 1.0))
+    X = np.stack([np.ones_like(x), x, x**2], axis=0)  # (3, K-1)
+    A = np.einsum("nk,ik,jk->nij", w, X, X)
+    b = np.einsum("nk,ik,nk->ni", w, X, L)
+    c = _solve_batched(A, b)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mu = -c[:, 1] / (2.0 * c[:, 2])
+        s = np.sqrt(-1.0 / (2.0 * c[:, 2]))
+    bad0 = ~np.isfinite(mu) | ~np.isfinite(s) | (c[:, 2] >= 0)
+    mu = np.where(bad0, 0.0, np.clip(mu, x[0], x[-1]))
+    s = np.where(bad0, 1.0, np.clip(s, 0.2, 5.0))
+    k = D.sum(axis=1)  # area = contrast (the differences sum to the step)
+    # the differences are integrals of the derivative over h; model k*h*pdf at midpoints
+    for _ in range(iters):
+        z = (x[None, :] - mu[:, None]) / s[:, None]
+        g = np.exp(-0.5 * z**2) / (_SQRT2PI * s[:, None])
+        model = k[:, None] * h * g
+        r = D - model
+        J = np.stack([h * g, model * z / s[:, None], model * (z**2 - 1.0) / s[:, None]], axis=2)
+        JtJ = np.matmul(J.transpose(0, 2, 1), J)
+        Jtr = np.einsum("nkp,nk->np", J, r)
+        step = _solve_batched(JtJ, Jtr)
+        k = k + step[:, 0]
+        mu = mu + np.clip(step[:, 1], -0.5, 0.5)
+        s = np.clip(s + np.clip(step[:, 2], -0.5, 0.5), 0.1, 10.0)
+    z = (x[None, :] - mu[:, None]) / s[:, None]
+    model = k[:, None] * h * np.exp(-0.5 * z**2) / (_SQRT2PI * s[:, None])
+    res = np.sqrt(np.mean((D - model) ** 2, axis=1))
+    ok = np.isfinite(mu) & (k > 0) & (mu > x[0]) & (mu < x[-1])
+    return _Fit(mu, k, s, res, ok)
+
+
+def _refine_erf(P: np.ndarray, u: np.ndarray, iters: int = 6, step: np.ndarray | None = None,
+                kappa: np.ndarray | None = None) -> _Fit:
+    """ML fit of ``A + B Phi(d_k(t) / s)``: Gauss–Newton over (A, B, t, s), batched.
+
+    ``d_k(t)`` is the signed distance (bright side positive) of sample ``k``, at
+    ``v = u_k - t`` from the edge point along the sampling direction, to the edge's
+    osculating circle of curvature ``kappa`` (``div n``)::
+
+        d = (sqrt(1 + 2 v c kappa + v^2 kappa^2) - 1) / kappa
+          = (2 v c + v^2 kappa) / (sqrt(1 + 2 v c kappa + v^2 kappa^2) + 1),
+
+    ``c = |n . direction|`` (``d = v c`` for a straight edge, ``d = v`` along the
+    normal).  Rows crossing a small circle obliquely thus still see the right
+    distances. ``t`` is the edge offset along the sampling direction; ``s`` the blur
+    along the normal.
+    """
+    N = P.shape[0]
+    c = np.ones(N) if step is None else step
+    kap = np.zeros(N) if kappa is None else np.clip(np.nan_to_num(kappa), -0.5, 0.5)
+    start = _refine_moments(P, u)
+    t = np.where(start.ok, np.clip(start.t, u[0], u[-1]), 0.0)
+    A = P[:, :2].mean(axis=1)
+    B = P[:, -2:].mean(axis=1) - A
+    s = np.maximum(np.where(start.ok, start.sigma, 1.0), 0.3) * c
+    s = np.where(np.isfinite(s), np.clip(s, 0.3, 10.0), 1.0)
+    uu = u[None, :]
+    cc, kk = c[:, None], kap[:, None]
+
+    def dist(v):
+        S = np.sqrt(1.0 + 2.0 * v * cc * kk + (v * kk) ** 2)
+        return (2.0 * v * cc + v * v * kk) / (S + 1.0), (cc + v * kk) / S
+
+    for _ in range(iters):
+        d, dd_dv = dist(uu - t[:, None])
+        dd_dt = -dd_dv
+        z = d / s[:, None]
+        Phi = ndtr(z)
+        phi = np.exp(-0.5 * z**2) / _SQRT2PI
+        r = P - (A[:, None] + B[:, None] * Phi)
+        g = (B / s)[:, None] * phi
+        J = np.stack([np.ones_like(Phi), Phi, g * dd_dt, -g * z], axis=2)
+        JtJ = np.matmul(J.transpose(0, 2, 1), J)
+        Jtr = np.einsum("nkp,nk->np", J, r)
+        dp = _solve_batched(JtJ, Jtr)
+        A = A + dp[:, 0]
+        B = B + dp[:, 1]
+        t = t + np.clip(dp[:, 2], -1.0, 1.0)
+        s = np.clip(s + np.clip(dp[:, 3], -0.5 * s, 0.5 * s), 0.05, 20.0)
+    r = P - (A[:, None] + B[:, None] * ndtr(dist(uu - t[:, None])[0] / s[:, None]))
+    res = np.sqrt(np.mean(r**2, axis=1))
+    ok = np.isfinite(t) & (B > 0) & (t > u[0]) & (t < u[-1])
+    # s is already along the normal; report it in sampling-direction units like the
+    # other refiners (the caller multiplies by c)
+    return _Fit(t, B, s / c, res, ok)
+
+
+_REFINER_FUNCS = {
+    "erf": _refine_erf,
+    "cubic": _refine_cubic,
+    "gaussian": _refine_gaussian,
+    "moments": _refine_moments,
+    "spline": _refine_spline,
+}
+
+# Default profile half-widths R (samples u = -R..R): enough plateau for the erf's
+# grey levels, the classic small windows for the paper methods.
+_HALF = {"erf": 4, "cubic": 3, "gaussian": 4, "moments": 3, "spline": 3}
+
+
+def refine_profiles(P: np.ndarray, offsets: np.ndarray, refiner: str = DEFAULT_REFINER) -> _Fit:
+    """Run one refiner on profiles ``P`` (N, K) sampled at ``offsets`` (K,)."""
+    if refiner not in _REFINER_FUNCS:
+        raise EdgeError(f"unknown refiner {refiner!r}; choose one of {REFINERS}")
+    return _REFINER_FUNCS[refiner](np.asarray(P, np.float64), np.asarray(offsets, np.float64))
+
+
+def _float_image(img: np.ndarray) -> np.ndarray:
+    return img if img.dtype == np.float64 else img.astype(np.float64)
+
+
+def refine_edges(image: np.ndarray, coarse_xy: np.ndarray, normals: np.ndarray,
+                 refiner: str = DEFAULT_REFINER, *, half_width: int | None = None,
+                 drop_failed: bool = True, sampling: str = "axis") -> EdgePoints:
+    """Refine given coarse points along given normals (dark -> bright) to sub-pixel.
+
+    Parameters
+    ----------
+    image : 2-D uint8 / uint16 / float array.
+    coarse_xy : (N, 2) positions ``(x, y)`` to start from (need not be integer).
+    normals : (N, 2) directions across the edge, dark -> bright (normalised here).
+    refiner : one of :data:`REFINERS`.
+    half_width : profile half-length R in px (samples ``-R..R``); refiner default if None.
+    drop_failed : drop points whose fit failed or moved more than 1.5 px; else keep
+        them with ``nan`` positions.
+
+    Returns
+    -------
+    EdgePoints with ``pixel = round(coarse_xy)``, ``chain = -1`` and the curvature of
+    the image's level lines at the coarse pixels.
+    """
+    img = _as_gray(image)
+    imgf = _float_image(img)
+    if refiner not in _REFINER_FUNCS:
+        raise EdgeError(f"unknown refiner {refiner!r}; choose one of {REFINERS}")
+    xy = np.asarray(coarse_xy, np.float64).reshape(-1, 2)
+    nrm = np.asarray(normals, np.float64).reshape(-1, 2)
+    if xy.shape != nrm.shape:
+        raise EdgeError("coarse_xy and normals must have the same shape (N, 2)")
+    ln = np.hypot(nrm[:, 0], nrm[:, 1])
+    nrm = nrm / np.where(ln > 0, ln, 1.0)[:, None]
+    pix = np.rint(xy).astype(np.int32)
+    h, w = imgf.shape
+    inside = (pix[:, 0] >= 2) & (pix[:, 1] >= 2) & (pix[:, 0] < w - 2) & (pix[:, 1] < h - 2)
+    kappa = np.zeros(len(xy))
+    if inside.any():
+        _, _, kap, _ = _gradients(imgf, pix[inside])
+        kappa[inside] = kap
+    return _refine(imgf, xy, nrm, pix, np.full(len(xy), -1, np.int32), kappa, refiner,
+                   half_width, drop_failed, sampling)
+
+
+def axis_profiles(imgf: np.ndarray, pix: np.ndarray, normals: np.ndarray, R: int):
+    """Raw pixel profiles through integer pixels along the image axis closest to the
+    normal (the row for a mostly vertical edge), oriented dark -> bright.
+
+    Returns ``(P (N, 2R+1), direction (N, 2) unit axis vector, step (N,))`` where
+    ``step = |n . direction|`` converts a distance along the axis to one along the
+    normal.  No interpolation: every sample is one pixel, so no interpolation bias.
+    """
+    w = imgf.shape[1]
+    horiz = np.abs(normals[:, 0]) >= np.abs(normals[:, 1])
+    sgn = np.where(horiz, np.sign(normals[:, 0]), np.sign(normals[:, 1]))
+    sgn = np.where(sgn == 0, 1.0, sgn)
+    k = np.arange(-R, R + 1)
+    stride = np.where(horiz, 1, w) * sgn.astype(np.intp)
+    idx = (pix[:, 1].astype(np.intp) * w + pix[:, 0])[:, None] + stride[:, None] * k[None, :]
+    P = imgf.ravel()[idx]
+    direction = np.where(horiz[:, None], np.stack([sgn, np.zeros_like(sgn)], 1),
+                         np.stack([np.zeros_like(sgn), sgn], 1))
+    step = np.abs(np.where(horiz, normals[:, 0], normals[:, 1]))
+    return P, direction, step
+
+
+SAMPLINGS = ("axis", "normal")
+
+
+def _refine(imgf, xy, nrm, pix, chain, kappa, refiner, half_width, drop_failed,
+            sampling="axis") -> EdgePoints:
+    R = _HALF[refiner] if half_width is None else int(half_width)
+    offsets = np.arange(-R, R + 1, dtype=np.float64)
+    h, w = imgf.shape
+    m = R + 2
+    inside = (pix[:, 0] >= m) & (pix[:, 1] >= m) & (pix[:, 0] < w - m) & (pix[:, 1] < h - m)
+    if not inside.all():
+        # too close to the border for a full profile: refine the rest, drop these
+        xy, nrm, pix, chain, kappa = (a[inside] for a in (xy, nrm, pix, chain, kappa))
+    if sampling == "axis":
+        P, direction, step = axis_profiles(imgf, pix, nrm, R)
+        base = pix.astype(np.float64)
+    elif sampling == "normal":
+        P = sample_profiles(imgf, xy, nrm, offsets)
+        direction, step, base = nrm, np.ones(len(xy)), xy
+    else:
+        raise EdgeError(f"unknown sampling {sampling!r}; choose one of {SAMPLINGS}")
+    if refiner == "erf":
+        fit = _refine_erf(P, offsets, step=step, kappa=kappa)
+    else:
+        fit = _REFINER_FUNCS[refiner](P, offsets)
+    # t is along `direction`; its distance along the normal is t * step.
+    ok = fit.ok & (np.abs(fit.t * step) <= 1.5)
+    pts = base + fit.t[:, None] * direction
+    ep = EdgePoints(
+        xy=np.where(ok[:, None], pts, np.nan),
+        normal=nrm,
+        contrast=fit.contrast,
+        residual=fit.residual,
+        sigma_px=fit.sigma * step,
+        pixel=pix,
+        chain=chain,
+        curvature=kappa,
+    )
+    return ep.subset(ok) if drop_failed else ep
+
+
+def detect_edges(image: np.ndarray, *, refiner: str = DEFAULT_REFINER,
+                 canny_low: float | None = None, canny_high: float | None = None,
+                 roi: tuple[int, int, int, int] | None = None, half_width: int | None = None,
+                 chains: bool = False, sampling: str = "axis") -> EdgePoints:
+    """Canny + sub-pixel refinement of every edge pixel (module docstring).
+
+    Parameters
+    ----------
+    image : 2-D uint8, uint16 or float image (backlit: parts dark, light bright).
+    refiner : one of :data:`REFINERS` (default ``"erf"``).
+    canny_low, canny_high : hysteresis thresholds on the 3x3 Sobel L2 magnitude of the
+        8-bit working image; derived by :func:`canny_thresholds` when None.
+    roi : optional ``(x, y, width, height)`` in px; points are returned in full-image
+        coordinates.
+    half_width : profile half-length in px (refiner default when None).
+    chains : also label the 8-connected Canny chains (``EdgePoints.chain``).
+    """
+    img = _as_gray(image)
+    if refiner not in _REFINER_FUNCS:
+        raise EdgeError(f"unknown refiner {refiner!r}; choose one of {REFINERS}")
+    ox = oy = 0
+    if roi is not None:
+        x, y, wr, hr = (int(v) for v in roi)
+        if wr <= 0 or hr <= 0:
+            raise EdgeError(f"empty roi {roi}")
+        x0, y0 = max(x, 0), max(y, 0)
+        x1, y1 = min(x + wr, img.shape[1]), min(y + hr, img.shape[0])
+        if x1 - x0 < 8 or y1 - y0 < 8:
+            raise EdgeError(f"roi {roi} leaves less than 8x8 px of the image")
+        img = img[y0:y1, x0:x1]
+        ox, oy = x0, y0
+    img8, _ = _to_canny8(img)
+    if canny_low is None or canny_high is None:
+        lo, hi = canny_thresholds(img)
+        canny_low = lo if canny_low is None else canny_low
+        canny_high = hi if canny_high is None else canny_high
+    emap = cv2.Canny(img8, float(canny_low), float(canny_high), L2gradient=True)
+    R = _HALF[refiner] if half_width is None else int(half_width)
+    m = R + 3
+    h, w = img.shape
+    emap[:m] = 0
+    emap[h - m:] = 0
+    emap[:, :m] = 0
+    emap[:, w - m:] = 0
+    nz = cv2.findNonZero(emap)
+    if nz is None:
+        z2, z1 = np.zeros((0, 2)), np.zeros(0)
+        return EdgePoints(z2, z2.copy(), z1, z1.copy(), z1.copy(), np.zeros((0, 2), np.int32),
+                          np.zeros(0, np.int32), z1.copy())
+    pix = nz.reshape(-1, 2)
+    if chains:
+        _, labels = cv2.connectedComponents(emap, connectivity=8, ltype=cv2.CV_32S)
+        chain = labels[pix[:, 1], pix[:, 0]] - 1
+    else:
+        chain = np.full(len(pix), -1, np.int32)
+    imgf = _float_image(img)
+    nrm, mag, kappa, good = _gradients(imgf, pix)
+    pix, nrm, kappa, chain = pix[good], nrm[good], kappa[good], chain[good]
+    ep = _refine(imgf, pix.astype(np.float64), nrm, pix, chain, kappa, refiner, R, True,
+                 sampling)
+    if ox or oy:
+        off = np.array([ox, oy])
+        ep = EdgePoints(ep.xy + off, ep.normal, ep.contrast, ep.residual, ep.sigma_px,
+                        (ep.pixel + off).astype(np.int32), ep.chain, ep.curvature)
+    return ep
+
+
+# ----------------------------------------------------------------------- curvature
+
+
+def curvature_bias_px(sigma_px, radius_px):
+    """How far the 50 % level of a blurred circle lies inside its true edge, px.
+
+    For a disc of radius ``R`` blurred by a Gaussian of sigma ``s`` the half-level
+    radius is ``R - s^2 / (2 R) + O(s^4 / R^3)`` (expand the blurred disc's profile to
+    first order in the curvature ``1/R``), towards the centre of curvature for either
+    polarity.  Add it to a fitted radius (or move points outward) to correct.
+    """
+    s = np.asarray(sigma_px, dtype=np.float64)
+    r = np.asarray(radius_px, dtype=np.float64)
+    return s**2 / (2.0 * r)
+
+
+def correct_curvature(edges: EdgePoints, radius_px: float | np.ndarray | None = None) -> EdgePoints:
+    """Move every point away from its centre of curvature by ``sigma^2 / (2 R)``.
+
+    ``radius_px`` None uses each point's own ``curvature`` (noisy; prefer a fitted
+    radius). With a radius, the side is taken from the sign of ``curvature``.
+    The shift is ``(sigma^2 / 2) kappa n`` with ``kappa = div(n)``.
+    """
+    kappa = edges.curvature
+    if radius_px is not None:
+        kappa = np.sign(kappa) / np.asarray(radius_px, np.float64)
+    shift = 0.5 * edges.sigma_px**2 * kappa
+    return EdgePoints(edges.xy + shift[:, None] * edges.normal, edges.normal, edges.contrast,
+                      edges.residual, edges.sigma_px, edges.pixel, edges.chain, edges.curvature)
