@@ -1,0 +1,379 @@
+"""Upper and lower edges of a thick part (paper 000, section 4.1, and beyond).
+
+Geometry.  A part of thickness ``T`` lies on the measurement plane with vertical walls.
+Seen from the projection centre, a wall is visible where it faces the camera's nadir:
+the far side of a hole (as seen from the nadir), and the near side of an outer contour
+when the nadir lies outside the part.  There the bright backlight ends at the *lower*
+edge (z = 0) and the image shows a crescent of wall before the *upper* edge (z = T);
+everywhere else the upper edge hides the lower one and is the only edge.
+``predict_wall_offset`` gives, per contour point, the normal offset in px from the
+lower to the upper edge: > 0 where the wall is visible, < 0 where it is hidden.
+
+Two methods, both selectable:
+
+* ``"distance_mean"`` (paper 000, eqs. 9–12): the threshold contour Q, the sub-pixel
+  Canny edges P, ``H(P, Q) = {min_q |p - q|}``, its median, ``D`` the mean of the
+  values below it, and Q moved by ``D`` toward the material; every point is then taken
+  as an upper-edge point (height T).  As NOTES.md shows, a fitted contour is then
+  wrong on the wall side of every hole.
+* ``"per_point"``: every contour point gets a 1-D edge-profile model fitted across the
+  edge from the raw pixels (no interpolation): a blurred step
+  ``I(s) = D + (B - D) Φ(-(s - s0)/σ)`` where the wall is hidden, and a blurred double
+  step ``I(s) = D + (G - D) Φ(-(s - s0 - Δ)/σ) + (B - G) Φ(-(s - s0)/σ)`` with the
+  predicted crescent width Δ where it is visible (B backlight, G wall, D part top).
+  The upper edge is then ``s0`` (hidden wall) or ``s0 + Δ`` (visible wall, the far
+  edge of the pair), always at height T; the lower edge ``s0`` is kept where it was seen.
+  This removes the thickness error on both sides of every hole, also when the two
+  edges are closer than the blur and cannot be separated by a gradient detector.
+
+A blurred curved edge reads ``σ² κ / 2`` toward its centre of curvature (NOTES.md);
+``curvature_correction`` moves points back by that amount with σ from the fits.
+
+Pixel coordinates follow ``core.camera`` (origin at the centre of the top-left pixel).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.special import ndtr
+
+from .camera import CameraModel, PlanePose, backproject_to_plane, project_plane_points
+
+__all__ = [
+    "ProfileFit",
+    "UpperEdge",
+    "contour_frame",
+    "predict_wall_offset",
+    "fit_edge_profiles",
+    "distance_mean_offset",
+    "curvature_correction",
+    "METHODS",
+]
+
+METHODS = ("per_point", "distance_mean")
+_INV_SQRT2PI = 1.0 / np.sqrt(2.0 * np.pi)
+
+
+def _smooth_closed(P: np.ndarray, sigma_pts: float) -> np.ndarray:
+    """Circular Gaussian smoothing of a closed polyline (FFT, vectorised)."""
+    n = len(P)
+    if n < 5 or sigma_pts <= 0:
+        return P.copy()
+    f = np.fft.rfftfreq(n)
+    g = np.exp(-2.0 * (np.pi * f * sigma_pts) ** 2)
+    return np.fft.irfft(np.fft.rfft(P, axis=0) * g[:, None], n=n, axis=0)
+
+
+def contour_frame(
+    points: np.ndarray, image: np.ndarray | None = None, *, smooth: float = 2.0, k: int = 2, curv_smooth: float = 5.0
+):
+    """Unit tangent ``t`` and unit normal ``m`` pointing into the dark side (the
+    material) for a closed contour, and its signed curvature ``kappa_m`` (1/px,
+    positive where the centre of curvature lies on the material side).
+
+    The normal's sign is chosen once per contour from the image (dark side).
+    """
+    P = np.asarray(points, dtype=np.float64)
+    S = _smooth_closed(P, smooth)
+    d = np.roll(S, -k, axis=0) - np.roll(S, k, axis=0)
+    t = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+    m = np.column_stack([-t[:, 1], t[:, 0]])
+    if image is not None and len(P):
+        a = _sample_nearest(image, P + 1.5 * m)
+        b = _sample_nearest(image, P - 1.5 * m)
+        ok = np.isfinite(a) & np.isfinite(b)
+        if ok.any() and np.median(a[ok] - b[ok]) > 0:  # +m is brighter: flip
+            m = -m
+            t = -t
+    # curvature vector from a wider stencil
+    kk = max(3 * k, 4)
+    S2 = _smooth_closed(P, curv_smooth)
+    fwd, bwd = np.roll(S2, -kk, axis=0), np.roll(S2, kk, axis=0)
+    ds = 0.5 * (np.linalg.norm(fwd - S2, axis=1) + np.linalg.norm(S2 - bwd, axis=1))
+    curv = (fwd - 2 * S2 + bwd) / np.maximum(ds, 1e-9)[:, None] ** 2
+    kappa_m = np.einsum("ij,ij->i", curv, m)
+    return t, m, kappa_m
+
+
+def _sample_nearest(image: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    h, w = image.shape[:2]
+    ix = np.rint(xy[:, 0]).astype(np.int64)
+    iy = np.rint(xy[:, 1]).astype(np.int64)
+    ok = (ix >= 0) & (ix < w) & (iy >= 0) & (iy < h)
+    out = np.full(len(xy), np.nan)
+    out[ok] = image[iy[ok], ix[ok]]
+    return out
+
+
+def predict_wall_offset(
+    camera: CameraModel,
+    plane: PlanePose,
+    points_px: np.ndarray,
+    m_px: np.ndarray,
+    thickness_mm: float,
+    kappa_m: np.ndarray | None = None,
+) -> np.ndarray:
+    """Signed normal offset (px, along the material normal ``m``) from the lower to the
+    upper edge of a vertical wall at each image point: > 0 where the wall faces the
+    nadir and is visible, < 0 where the upper edge hides it.
+
+    The upper edge near a point is the lower edge shifted by ``v`` (the image motion of
+    the point lifted by T).  On a curved contour (signed curvature ``kappa_m``, positive
+    with the centre on the material side) the shifted curve crosses the normal at
+    ``s = (2a + κ|v|²) / (1 + κa + sqrt(1 + κ²(a² - |v|²)))`` with ``a = v·m`` (exact
+    for a circle); without the curvature term a tangential shift of a small hole's
+    crescent would be missed by ``|v_t|² / 2R``.
+    """
+    q = np.asarray(points_px, dtype=np.float64)
+    if thickness_mm == 0 or len(q) == 0:
+        return np.zeros(len(q))
+    X0 = backproject_to_plane(camera, plane, q, 0.0)
+    v = project_plane_points(camera, plane, X0, thickness_mm) - q
+    a = np.einsum("ij,ij->i", v, m_px)
+    if kappa_m is None:
+        return a
+    k = np.asarray(kappa_m, dtype=np.float64)
+    v2 = np.einsum("ij,ij->i", v, v)
+    root = np.sqrt(np.maximum(1.0 + k * k * (a * a - v2), 0.0))
+    return (2 * a + k * v2) / (1 + k * a + root)
+
+
+@dataclass(frozen=True)
+class ProfileFit:
+    """Per-point result of :func:`fit_edge_profiles` (arrays of length N).
+
+    ``s0``: offset (px, along m) of the first edge from the input point: the only edge
+    where ``delta == 0``, the lower edge where ``delta > 0``; ``sigma`` the blur (px);
+    ``bright``, ``wall``, ``dark`` grey levels; ``rms`` the grey residual; ``ok`` the
+    fit converged to a sensible edge.
+    """
+
+    s0: np.ndarray
+    delta: np.ndarray
+    sigma: np.ndarray
+    bright: np.ndarray
+    wall: np.ndarray
+    dark: np.ndarray
+    rms: np.ndarray
+    ok: np.ndarray
+
+
+def _gather(image, q, m, t, s_lo, s_hi, step, lateral):
+    """Nearest pixels along each normal: values, exact normal offsets s, weights."""
+    h, w = image.shape[:2]
+    ns = int(np.ceil((s_hi - s_lo).max() / step)) + 1
+    j = np.arange(ns)[None, :]
+    s_nom = s_lo[:, None] + j * step  # (N, ns)
+    inside = s_nom <= s_hi[:, None] + 1e-9
+    L = np.asarray(lateral)[None, None, :]
+    X = q[:, None, None, 0] + s_nom[:, :, None] * m[:, None, None, 0] + L * t[:, None, None, 0]
+    Y = q[:, None, None, 1] + s_nom[:, :, None] * m[:, None, None, 1] + L * t[:, None, None, 1]
+    ix = np.rint(X).astype(np.int64)
+    iy = np.rint(Y).astype(np.int64)
+    ok = (ix >= 0) & (ix < w) & (iy >= 0) & (iy < h) & inside[:, :, None]
+    ixc = np.clip(ix, 0, w - 1)
+    iyc = np.clip(iy, 0, h - 1)
+    vals = image[iyc, ixc].astype(np.float64)
+    s = (ix - q[:, None, None, 0]) * m[:, None, None, 0] + (iy - q[:, None, None, 1]) * m[:, None, None, 1]
+    n = len(q)
+    return vals.reshape(n, -1), s.reshape(n, -1), ok.reshape(n, -1).astype(np.float64)
+
+
+def _basis(s, s0, sigma, delta):
+    zl = (s - s0[:, None]) / sigma[:, None]
+    zu = zl - (delta / sigma)[:, None]
+    Pl = ndtr(-zl)
+    Pu = ndtr(-zu)
+    return zl, zu, Pl, Pu
+
+
+def _linear(y, wgt, Pl, Pu, two):
+    """Weighted LS for I = c0 + c1 Pu + c2 Pl (c1 only where ``two``)."""
+    one = np.ones_like(Pl)
+    Pu_ = Pu * two[:, None]
+    A = np.stack([one, Pu_, Pl], axis=-1)  # (N, K, 3)
+    Aw = A * wgt[..., None]
+    M = np.einsum("nki,nkj->nij", Aw, A)
+    M[:, 1, 1] += np.where(two, 1e-9, 1.0)
+    b = np.einsum("nki,nk->ni", Aw, y)
+    c = np.linalg.solve(M, b[..., None])[..., 0]
+    r = (y - np.einsum("nki,ni->nk", A, c)) * np.sqrt(wgt)
+    return c, r
+
+
+def fit_edge_profiles(
+    image: np.ndarray,
+    points_px: np.ndarray,
+    m_px: np.ndarray,
+    t_px: np.ndarray,
+    delta_px: np.ndarray | None = None,
+    *,
+    sigma_px: float | None = None,
+    half_len: float = 4.0,
+    step: float = 0.7,
+    lateral=(-0.6, 0.0, 0.6),
+    search: float = 2.0,
+    iters: int = 6,
+) -> ProfileFit:
+    """Fit the single- or double-step edge model across the edge at every point.
+
+    ``delta_px`` (N,) is the crescent width where the wall is visible (0 elsewhere).
+    ``sigma_px`` fixes the blur; None fits it (only where ``delta == 0``; where
+    ``delta > 0`` the median of those fits is used, since σ and a narrow Δ trade off).
+    The first edge is searched on a grid within ``[-search - Δ, search]`` of the input
+    point, then refined by Gauss–Newton; the grey levels are solved linearly at each
+    step (variable projection).  Fully vectorised over points.
+    """
+    img = np.asarray(image)
+    if img.ndim == 3:
+        raise ValueError("expected a single-channel image")
+    q = np.asarray(points_px, dtype=np.float64).reshape(-1, 2)
+    m = np.asarray(m_px, dtype=np.float64).reshape(-1, 2)
+    t = np.asarray(t_px, dtype=np.float64).reshape(-1, 2)
+    n = len(q)
+    delta = np.zeros(n) if delta_px is None else np.clip(np.asarray(delta_px, dtype=np.float64), 0, None)
+    two = delta > 0.05
+    delta = np.where(two, delta, 0.0)
+    if n == 0:
+        z = np.zeros(0)
+        return ProfileFit(z, z, z, z, z, z, z, np.zeros(0, bool))
+
+    s_lo = -search - delta - half_len
+    s_hi = search + half_len + np.zeros(n)
+    y, s, wgt = _gather(img, q, m, t, s_lo, s_hi, step, lateral)
+
+    sig0 = 1.0 if sigma_px is None else float(sigma_px)
+    fit_sigma = sigma_px is None
+    sigma = np.full(n, sig0)
+    if fit_sigma and not (~two).any():
+        fit_sigma = False
+
+    def solve_points(sel, sigma_free):
+        ys, ss, ws, dl, tw = y[sel], s[sel], wgt[sel], delta[sel], two[sel]
+        sg = sigma[sel].copy()
+        k = len(ys)
+        # coarse grid for the first edge
+        grid = np.linspace(0.0, 1.0, 13)
+        lo = -search - dl
+        hi = np.full(k, search)
+        best = np.full(k, np.inf)
+        s0 = np.zeros(k)
+        for g in grid:
+            cand = lo + g * (hi - lo)
+            _, _, Pl, Pu = _basis(ss, cand, sg, dl)
+            _, r = _linear(ys, ws, Pl, Pu, tw)
+            e = (r * r).sum(axis=1)
+            better = e < best
+            best = np.where(better, e, best)
+            s0 = np.where(better, cand, s0)
+        # Gauss-Newton on (s0, sigma) with the grey levels projected out
+        for _ in range(iters):
+            zl, zu, Pl, Pu = _basis(ss, s0, sg, dl)
+            c, r = _linear(ys, ws, Pl, Pu, tw)
+            phl = _INV_SQRT2PI * np.exp(-0.5 * zl * zl)
+            phu = _INV_SQRT2PI * np.exp(-0.5 * zu * zu) * tw[:, None]
+            c1 = c[:, 1:2]
+            c2 = c[:, 2:3]
+            sw = np.sqrt(ws)
+            d_s0 = (c1 * phu + c2 * phl) / sg[:, None] * sw
+            cols = [d_s0]
+            if sigma_free:
+                d_sg = (c1 * phu * zu + c2 * phl * zl) / sg[:, None] * sw
+                cols.append(d_sg)
+            J = np.stack(cols, axis=-1)
+            JTJ = np.einsum("nki,nkj->nij", J, J)
+            JTJ += 1e-9 * np.eye(J.shape[-1])[None]
+            g_ = np.einsum("nki,nk->ni", J, r)
+            step_ = np.linalg.solve(JTJ, g_[..., None])[..., 0]
+            step_ = np.clip(step_, -0.5, 0.5)
+            s0 = s0 + step_[:, 0]
+            if sigma_free:
+                sg = np.clip(sg + step_[:, 1], 0.3, 5.0)
+        zl, zu, Pl, Pu = _basis(ss, s0, sg, dl)
+        c, r = _linear(ys, ws, Pl, Pu, tw)
+        nw = np.maximum(ws.sum(axis=1) - (3 + tw + sigma_free), 1)
+        rms = np.sqrt((r * r).sum(axis=1) / nw)
+        return s0, sg, c, rms
+
+    out_s0 = np.zeros(n)
+    out_c = np.zeros((n, 3))
+    out_rms = np.zeros(n)
+    one = ~two if fit_sigma else np.ones(n, bool)
+    if one.any():
+        s0_, sg_, c_, rms_ = solve_points(one, fit_sigma)
+        out_s0[one], sigma[one], out_c[one], out_rms[one] = s0_, sg_, c_, rms_
+    if fit_sigma and two.any():
+        good = np.isfinite(sigma[~two])
+        sigma[two] = float(np.median(sigma[~two][good])) if good.any() else 1.0
+        s0_, sg_, c_, rms_ = solve_points(two, False)
+        out_s0[two], out_c[two], out_rms[two] = s0_, c_, rms_
+
+    dark = out_c[:, 0]
+    wall = out_c[:, 0] + out_c[:, 1]
+    bright = out_c[:, 0] + out_c[:, 1] + out_c[:, 2]
+    wall = np.where(two, wall, np.nan)
+    contrast = bright - dark
+    ok = (
+        np.isfinite(out_s0)
+        & (np.abs(out_s0 + 0.5 * delta) <= search + 0.5 * delta + 0.25)
+        & (contrast > 0)
+        & (contrast > 6 * out_rms)
+        & (wgt.sum(axis=1) >= 0.6 * wgt.shape[1])
+    )
+    return ProfileFit(out_s0, delta, sigma, bright, wall, dark, out_rms, ok)
+
+
+def distance_mean_offset(P: np.ndarray, Q: np.ndarray, m_q: np.ndarray | None = None) -> tuple[float, float]:
+    """Paper 000, eqs. 9–12: ``H(P, Q) = {min_q |p - q| : p in P}``, its median, and
+    ``D`` = the mean of the values of H below the median.
+
+    Returns ``(D, sign)``: ``sign`` (+1/-1) says on which side of Q (along the material
+    normal ``m_q``) the points that make up D lie, on average (+1 toward the material);
+    1.0 when ``m_q`` is None.  ``P`` should be the edge points near this contour.
+    """
+    from scipy.spatial import cKDTree
+
+    P = np.asarray(P, dtype=np.float64).reshape(-1, 2)
+    Q = np.asarray(Q, dtype=np.float64).reshape(-1, 2)
+    if len(P) == 0 or len(Q) == 0:
+        return 0.0, 1.0
+    dist, j = cKDTree(Q).query(P)
+    mid = np.median(dist)
+    below = dist < mid
+    if not below.any():
+        return float(mid), 1.0
+    D = float(dist[below].mean())
+    if m_q is None:
+        return D, 1.0
+    signed = np.einsum("ij,ij->i", P[below] - Q[j[below]], np.asarray(m_q)[j[below]])
+    return D, (1.0 if signed.mean() >= 0 else -1.0)
+
+
+def curvature_correction(kappa_m: np.ndarray, sigma_px: np.ndarray | float) -> np.ndarray:
+    """Offset (px, along the material normal m) that undoes the blur's pull of
+    ``σ² κ / 2`` toward the centre of curvature (NOTES.md, "Curvature moves a blurred
+    edge").  ``kappa_m`` > 0 where the centre of curvature is on the material side."""
+    return -0.5 * np.asarray(sigma_px) ** 2 * np.asarray(kappa_m)
+
+
+@dataclass(frozen=True)
+class UpperEdge:
+    """Upper/lower edges of one contour.
+
+    ``upper_px`` (N, 2) upper-edge image points; ``lower_px`` (N, 2), NaN where the
+    lower edge is hidden; ``height_mm`` (N,) the height of the plane each point of
+    ``upper_px`` lies in (T, or 0 for a thin/unknown thickness); ``wall_visible`` (N,);
+    ``valid`` (N,) usable points; ``sigma_px`` the blur; ``xy`` (N, 2) plane points
+    (mm) or None in pixel mode.
+    """
+
+    upper_px: np.ndarray
+    lower_px: np.ndarray
+    height_mm: np.ndarray
+    wall_visible: np.ndarray
+    valid: np.ndarray
+    sigma_px: np.ndarray
+    xy: np.ndarray | None
+    method: str
