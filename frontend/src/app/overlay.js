@@ -1,0 +1,347 @@
+// Turn API records into overlay items for the viewer.
+import { fmtLen, fmtPoint, num, toleranceState, STATE_LABEL, limitsOf } from './ui.js';
+
+export const COLORS = {
+  upper: '#22b8ff', lower: '#ff8a1f', fit: '#e040fb',
+  pass: '#1fbf5b', near: '#f5b400', fail: '#ff3b3b', none: '#b39dff', missing: '#9aa3ad',
+};
+
+// ---------------------------------------------------------------- mm -> px mapping
+// A record gives the upper-edge contours both in plane mm (`upper`) and in image px
+// (`upper_px`), point by point. From those pairs we rebuild the mm -> px map the server
+// used: a global homography (DLT, Hartley-normalised) plus the local residual of the
+// nearest pairs (inverse-distance weighted), which carries lens distortion and the
+// thickness correction. It places fitted circles and lines given in mm onto the image.
+
+function solve(A, b) {
+  const n = b.length;
+  const M = A.map((row, i) => [...row, b[i]]);
+  for (let c = 0; c < n; c++) {
+    let p = c;
+    for (let r = c + 1; r < n; r++) if (Math.abs(M[r][c]) > Math.abs(M[p][c])) p = r;
+    [M[c], M[p]] = [M[p], M[c]];
+    if (Math.abs(M[c][c]) < 1e-12) return null;
+    for (let r = 0; r < n; r++) {
+      if (r === c) continue;
+      const f = M[r][c] / M[c][c];
+      for (let k = c; k <= n; k++) M[r][k] -= f * M[c][k];
+    }
+  }
+  return M.map((row, i) => row[n] / row[i]);
+}
+
+function normaliser(pts) {
+  let mx = 0; let my = 0;
+  for (const p of pts) { mx += p[0]; my += p[1]; }
+  mx /= pts.length; my /= pts.length;
+  let d = 0;
+  for (const p of pts) d += Math.hypot(p[0] - mx, p[1] - my);
+  const s = Math.SQRT2 / (d / pts.length || 1);
+  return { mx, my, s };
+}
+
+export class PlaneToImage {
+  constructor(mm, px) {
+    this.mm = mm; this.px = px;
+    const step = Math.max(1, Math.floor(mm.length / 600));
+    const A = []; const idx = [];
+    for (let i = 0; i < mm.length; i += step) idx.push(i);
+    const nm = normaliser(idx.map((i) => mm[i]));
+    const np = normaliser(idx.map((i) => px[i]));
+    // x' = (h0 x + h1 y + h2) / (h6 x + h7 y + 1), likewise y'
+    const N = Array.from({ length: 8 }, () => new Array(8).fill(0));
+    const B = new Array(8).fill(0);
+    const addRow = (row, rhs) => {
+      for (let r = 0; r < 8; r++) { B[r] += row[r] * rhs; for (let c = 0; c < 8; c++) N[r][c] += row[r] * row[c]; }
+    };
+    for (const i of idx) {
+      const x = (mm[i][0] - nm.mx) * nm.s; const y = (mm[i][1] - nm.my) * nm.s;
+      const u = (px[i][0] - np.mx) * np.s; const v = (px[i][1] - np.my) * np.s;
+      addRow([x, y, 1, 0, 0, 0, -u * x, -u * y], u);
+      addRow([0, 0, 0, x, y, 1, -v * x, -v * y], v);
+      A.push(i);
+    }
+    this.h = solve(N, B);
+    this.nm = nm; this.np = np;
+    this.res = mm.map((p, i) => { const q = this.homography(p); return q ? [px[i][0] - q[0], px[i][1] - q[1]] : [0, 0]; });
+    // bucket grid over mm for nearest-pair queries
+    let x0 = Infinity; let y0 = Infinity; let x1 = -Infinity; let y1 = -Infinity;
+    for (const p of mm) { x0 = Math.min(x0, p[0]); y0 = Math.min(y0, p[1]); x1 = Math.max(x1, p[0]); y1 = Math.max(y1, p[1]); }
+    this.g = { x0, y0, cell: Math.max((x1 - x0), (y1 - y0), 1e-9) / 48, cells: new Map() };
+    mm.forEach((p, i) => {
+      const key = `${Math.floor((p[0] - x0) / this.g.cell)},${Math.floor((p[1] - y0) / this.g.cell)}`;
+      if (!this.g.cells.has(key)) this.g.cells.set(key, []);
+      this.g.cells.get(key).push(i);
+    });
+  }
+
+  homography(p) {
+    if (!this.h) return null;
+    const h = this.h; const { nm, np } = this;
+    const x = (p[0] - nm.mx) * nm.s; const y = (p[1] - nm.my) * nm.s;
+    const w = h[6] * x + h[7] * y + 1;
+    const u = (h[0] * x + h[1] * y + h[2]) / w; const v = (h[3] * x + h[4] * y + h[5]) / w;
+    return [u / np.s + np.mx, v / np.s + np.my];
+  }
+
+  map(p) {
+    const q = this.homography(p);
+    if (!q) return null;
+    const { x0, y0, cell, cells } = this.g;
+    const cx = Math.floor((p[0] - x0) / cell); const cy = Math.floor((p[1] - y0) / cell);
+    let cand = [];
+    for (let r = 0; r < 48 && cand.length < 8; r++) {
+      for (let i = cx - r; i <= cx + r; i++) {
+        for (let j = cy - r; j <= cy + r; j++) {
+          if (Math.max(Math.abs(i - cx), Math.abs(j - cy)) !== r) continue;
+          const c = cells.get(`${i},${j}`);
+          if (c) cand = cand.concat(c);
+        }
+      }
+    }
+    let wx = 0; let wy = 0; let ws = 0;
+    for (const i of cand) {
+      const d = Math.hypot(this.mm[i][0] - p[0], this.mm[i][1] - p[1]);
+      const w = 1 / (d * d + 1e-6);
+      wx += w * this.res[i][0]; wy += w * this.res[i][1]; ws += w;
+    }
+    return ws > 0 ? [q[0] + wx / ws, q[1] + wy / ws] : q;
+  }
+}
+
+export function makeMapper(rec) {
+  if (rec.units === 'px') return { map: (p) => p, identity: true };
+  const mm = []; const px = [];
+  for (const c of rec.contours || []) {
+    if (!c.upper || !c.upper_px || c.upper.length !== c.upper_px.length) continue;
+    for (let i = 0; i < c.upper.length; i++) { mm.push(c.upper[i]); px.push(c.upper_px[i]); }
+  }
+  if (mm.length < 8) return null;
+  const m = new PlaneToImage(mm, px);
+  return m.h ? m : null;
+}
+
+// ---------------------------------------------------------------- record -> items
+function splitRuns(pts, gap = 6) {
+  // lower edges are seen only in parts: a list of runs, or one list with jumps between runs
+  if (!pts || !pts.length) return [];
+  if (Array.isArray(pts[0][0])) return pts;
+  const runs = [[pts[0]]];
+  for (let i = 1; i < pts.length; i++) {
+    const a = pts[i - 1]; const b = pts[i];
+    if (!b || b[0] === null || Number.isNaN(b[0])) { runs.push([]); continue; }
+    if (a && Math.hypot(b[0] - a[0], b[1] - a[1]) > gap) runs.push([]);
+    runs[runs.length - 1].push(b);
+  }
+  return runs.filter((r) => r.length > 1);
+}
+
+function circlePx(f, mapper, units, contoursById) {
+  // polyline of the fitted circle (or arc) on the image
+  const n = 120;
+  const pts = [];
+  const r = f.diameter / 2;
+  let a0 = 0; let a1 = 360;
+  if (f.start_angle !== undefined && f.end_angle !== undefined) {
+    a0 = f.start_angle; a1 = f.end_angle;
+    if (a1 < a0) a1 += 360;
+  }
+  if (mapper && f.center) {
+    for (let i = 0; i <= n; i++) {
+      const a = ((a0 + (a1 - a0) * (i / n)) * Math.PI) / 180;
+      const q = mapper.map([f.center[0] + r * Math.cos(a), f.center[1] + r * Math.sin(a)]);
+      if (q) pts.push(q);
+    }
+    return pts;
+  }
+  // no mapper: radius in px from the feature's own contour
+  const c = contoursById.get(f.contour_id);
+  let rp = f.radius_px || (f.diameter_px ? f.diameter_px / 2 : null);
+  if (!rp && units === 'px') rp = r;
+  if (!rp && c && c.upper_px && f.center_px) {
+    let s = 0;
+    for (const p of c.upper_px) s += Math.hypot(p[0] - f.center_px[0], p[1] - f.center_px[1]);
+    rp = s / c.upper_px.length;
+  }
+  if (!rp || !f.center_px) return [];
+  for (let i = 0; i <= n; i++) {
+    const a = ((a0 + (a1 - a0) * (i / n)) * Math.PI) / 180;
+    pts.push([f.center_px[0] + rp * Math.cos(a), f.center_px[1] + rp * Math.sin(a)]);
+  }
+  return pts;
+}
+
+function centroid(pts) {
+  let x = 0; let y = 0;
+  for (const p of pts) { x += p[0]; y += p[1]; }
+  return [x / pts.length, y / pts.length];
+}
+
+export function dimensionId(d, i) { return `dim:${i}:${d.name}`; }
+
+/** Which features a dimension refers to: explicit fields first, else ids named in it. */
+function dimensionRefs(d, featById) {
+  const ids = d.features || d.feature_ids || d.refs || d.between || null;
+  if (Array.isArray(ids)) return ids.map((x) => featById.get(typeof x === 'object' ? x.id : String(x))).filter(Boolean);
+  const found = [];
+  const tokens = String(d.name).split(/[^A-Za-z0-9_]+/).filter(Boolean);
+  for (const t of tokens) {
+    const f = featById.get(t) || featById.get(t.toUpperCase()) || featById.get(t.toLowerCase());
+    if (f && !found.includes(f)) found.push(f);
+  }
+  return found;
+}
+
+function featureAnchor(f) {
+  if (f.kind === 'circle' || f.kind === 'arc') return f.centerPx;
+  if (f.kind === 'line') return [(f.a[0] + f.b[0]) / 2, (f.a[1] + f.b[1]) / 2];
+  return null;
+}
+
+/**
+ * Build overlay items for a finished measurement.
+ * Returns {items, dimIds: Map(dimensionIndex -> item id or null), mapper}.
+ */
+export function measurementItems(rec) {
+  const units = rec.units || 'mm';
+  const items = [];
+  const contoursById = new Map((rec.contours || []).map((c) => [c.id, c]));
+  const mapper = makeMapper(rec);
+  for (const c of rec.contours || []) {
+    if (c.upper_px && c.upper_px.length > 1) {
+      items.push({
+        id: `contour:${c.id}`, type: 'polyline', layer: 'upper', pts: c.upper_px, closed: true, color: COLORS.upper,
+        width: 1.2, vertices: true,
+        info: { title: `Upper edge, contour ${c.id} (${c.kind})`, rows: [['points drawn', String(c.upper_px.length)]] },
+      });
+    }
+    for (const run of splitRuns(c.lower_px)) {
+      items.push({
+        id: `lower:${c.id}:${items.length}`, type: 'polyline', layer: 'lower', pts: run, closed: false, color: COLORS.lower,
+        width: 1.2, vertices: true,
+        info: { title: `Lower edge, contour ${c.id}`, rows: [['points in run', String(run.length)]] },
+      });
+    }
+  }
+  const feats = rec.features || {};
+  const featById = new Map();
+  for (const [kind, list] of [['circle', feats.circles || []], ['arc', feats.arcs || []]]) {
+    for (const f of list) {
+      const pts = circlePx(f, mapper, units, contoursById);
+      if (pts.length < 2) continue;
+      const centerPx = f.center_px || centroid(pts);
+      const it = {
+        id: `feat:${f.id}`, type: 'polyline', layer: 'features', pts, closed: kind === 'circle', color: COLORS.fit, width: 1.3,
+        dash: kind === 'arc' ? [6, 4] : null,
+        info: {
+          title: `${kind === 'circle' ? 'Circle' : 'Arc'} ${f.id}`,
+          rows: [
+            ['diameter', fmtLen(f.diameter, units)],
+            ['centre', `${fmtPoint(f.center, units)}`],
+            ['centre px', fmtPoint(f.center_px, 'px')],
+            ['roundness', fmtLen(f.roundness, units)],
+            ...(kind === 'arc' ? [['angles', `${num(f.start_angle, 1)}° … ${num(f.end_angle, 1)}°`]] : []),
+            ['points', String(f.n_points ?? '—')],
+          ],
+        },
+      };
+      items.push(it);
+      featById.set(String(f.id), { kind, f, centerPx, item: it, rPx: pts.length ? Math.hypot(pts[0][0] - centerPx[0], pts[0][1] - centerPx[1]) : 0 });
+      // centre mark
+      items.push({ id: `feat:${f.id}:c`, type: 'markers', layer: 'features', pts: [centerPx], size: 4, width: 1, color: COLORS.fit, hoverable: false });
+    }
+  }
+  for (const f of feats.lines || []) {
+    const a = f.p1_px || (mapper ? mapper.map(f.p1) : null);
+    const b = f.p2_px || (mapper ? mapper.map(f.p2) : null);
+    if (!a || !b) continue;
+    const it = {
+      id: `feat:${f.id}`, type: 'segment', layer: 'features', a, b, color: COLORS.fit, width: 1.3,
+      info: {
+        title: `Line ${f.id}`,
+        rows: [
+          ['from', fmtPoint(f.p1, units)], ['to', fmtPoint(f.p2, units)],
+          ['length', fmtLen(Math.hypot(f.p2[0] - f.p1[0], f.p2[1] - f.p1[1]), units)],
+          ['straightness', fmtLen(f.straightness, units)], ['points', String(f.n_points ?? '—')],
+        ],
+      },
+    };
+    items.push(it);
+    featById.set(String(f.id), { kind: 'line', f, a, b, item: it });
+  }
+  const dimIds = new Map();
+  (rec.dimensions || []).forEach((d, i) => {
+    const state = toleranceState(d);
+    const color = COLORS[state];
+    let a = d.p1_px || null; let b = d.p2_px || null;
+    let target = null;
+    if (!a || !b) {
+      const refs = dimensionRefs(d, featById);
+      if (refs.length === 1 && (refs[0].kind === 'circle' || refs[0].kind === 'arc')) {
+        const c = refs[0].centerPx; const r = refs[0].rPx;
+        a = [c[0] - r, c[1]]; b = [c[0] + r, c[1]];
+      } else if (refs.length === 1 && refs[0].kind === 'line') {
+        a = refs[0].a; b = refs[0].b;
+      } else if (refs.length >= 2) {
+        a = featureAnchor(refs[0]); b = featureAnchor(refs[1]);
+      }
+      target = refs[0] ? refs[0].item : null;
+    }
+    const lim = limitsOf(d);
+    const info = {
+      title: `${d.name}: ${STATE_LABEL[state]}`,
+      rows: [
+        ['value', fmtLen(d.value, units)],
+        ['nominal', fmtLen(d.nominal, units)],
+        ['limits', lim ? `${num(lim[0], 3)} … ${num(lim[1], 3)}` : '—'],
+        ...(d.uncertainty !== undefined && d.uncertainty !== null ? [['uncertainty (1σ)', fmtLen(d.uncertainty, units)]] : []),
+      ],
+    };
+    if (a && b) {
+      const id = dimensionId(d, i);
+      items.push({
+        id, type: 'dimension', layer: 'dimensions', a, b, color, width: 1.6,
+        label: `${d.name} ${d.value === null || d.value === undefined ? 'missing' : num(d.value, units === 'px' ? 2 : 3)}`,
+        info,
+      });
+      dimIds.set(i, id);
+    } else {
+      dimIds.set(i, target ? target.id : null);
+    }
+  });
+  return { items, dimIds, mapper };
+}
+
+/** Overlay items for one calibration image: detected centres coloured by residual. */
+export function calibrationItems(per) {
+  const pts = per.points_px || [];
+  const res = per.residuals_px || [];
+  const mags = res.map((r) => (Array.isArray(r) ? Math.hypot(r[0], r[1]) : Math.abs(r)));
+  const vectors = res.map((r) => (Array.isArray(r) ? r : null));
+  const colors = mags.map((m) => (m < 0.1 ? COLORS.pass : m < 0.3 ? COLORS.near : COLORS.fail));
+  return [{
+    id: 'calib:points', type: 'markers', layer: 'points', pts, size: 6, width: 1.5,
+    color: COLORS.pass, colors: colors.length === pts.length ? colors : null,
+    vectors: vectors.some(Boolean) ? vectors : null, vectorGain: 200,
+    info: (i) => ({
+      title: `Detected point ${i}`,
+      rows: [['centre px', fmtPoint(pts[i], 'px')], ['reprojection error', mags[i] !== undefined ? `${num(mags[i], 4)} px` : '—']],
+    }),
+  }];
+}
+
+/** Overlay items for /targets/detect output. */
+export function detectionItems(targets) {
+  const pts = targets.map((t) => t.center_px);
+  return [{
+    id: 'detect:points', type: 'markers', layer: 'points', pts, size: 7, width: 1.5, color: COLORS.pass,
+    info: (i) => ({
+      title: targets[i].code !== undefined ? `Coded target ${targets[i].code}` : `Circle ${i}`,
+      rows: [
+        ['centre px', fmtPoint(targets[i].center_px, 'px')],
+        ...(targets[i].ellipse_center_px ? [['ellipse centre px', fmtPoint(targets[i].ellipse_center_px, 'px')]] : []),
+        ...(targets[i].method ? [['method', targets[i].method]] : []),
+      ],
+    }),
+  }];
+}

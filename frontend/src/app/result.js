@@ -1,0 +1,171 @@
+// One measurement shown in full: verdict, image with overlay, dimensions, features.
+// Used by the operator view (fresh result) and by the QA record detail.
+import { api, blobUrl } from './api.js';
+import { h, clear, num, fmtLen, fmtPoint, fmtTime, shortId, limitsOf, toleranceState, chip, errorBox, banner, digitsFor } from './ui.js';
+import { OverlayViewer } from './viewer.js';
+import { measurementItems, COLORS } from './overlay.js';
+
+export function verdictBlock(rec) {
+  if (rec.status === 'failed') {
+    return h('div.verdict.v-failed', { 'data-testid': 'verdict', 'data-verdict': 'failed' },
+      h('div.v-big', 'MEASUREMENT FAILED'), h('div.v-sub', rec.error ? (rec.error.message || String(rec.error)) : 'no reason given'));
+  }
+  const v = rec.verdict;
+  const fails = (rec.dimensions || []).filter((d) => toleranceState(d) === 'fail').length;
+  const near = (rec.dimensions || []).filter((d) => toleranceState(d) === 'near').length;
+  const missing = (rec.dimensions || []).filter((d) => toleranceState(d) === 'missing').length;
+  const sub = [];
+  if (fails) sub.push(`${fails} out of tolerance`);
+  if (missing) sub.push(`${missing} missing`);
+  if (near) sub.push(`${near} near the limit`);
+  if (v === 'pass') return h('div.verdict.v-pass', { 'data-testid': 'verdict', 'data-verdict': 'pass' }, h('div.v-big', 'PASS'), h('div.v-sub', sub.join(' · ') || `all ${(rec.dimensions || []).length} dimensions in tolerance`));
+  if (v === 'fail') return h('div.verdict.v-fail', { 'data-testid': 'verdict', 'data-verdict': 'fail' }, h('div.v-big', 'FAIL'), h('div.v-sub', sub.join(' · ')));
+  return h('div.verdict.v-none', { 'data-testid': 'verdict', 'data-verdict': 'none' }, h('div.v-big', 'MEASURED'), h('div.v-sub', `no part program: ${(rec.dimensions || []).length} automatic dimensions, no verdict`));
+}
+
+function metaList(rec) {
+  const t = rec.timings_ms || {};
+  const total = t.total ?? Object.values(t).reduce((a, b) => a + (typeof b === 'number' ? b : 0), 0);
+  const by = rec.created_by || rec.measured_by || rec.key_name || rec.operator || null;
+  const rows = [
+    ['record', rec.id],
+    ['measured', fmtTime(rec.created_at)],
+    ['by', by ? (typeof by === 'object' ? `${by.name || ''} (${by.role || ''})` : by) : '—'],
+    ['part', rec.part_name || rec.part_id || 'none'],
+    ['serial', rec.serial_number || '—'],
+    ['station', rec.station || '—'],
+    ['calibration', rec.calibration_id ? h('a', { href: `#/calibration/${rec.calibration_id}` }, shortId(rec.calibration_id)) : (rec.units === 'px' ? 'none (pixels)' : '—')],
+    ['units', rec.units || '—'],
+    ['thickness', rec.thickness_mm !== null && rec.thickness_mm !== undefined ? `${num(rec.thickness_mm, 3)} mm (${rec.thickness_source || '?'})` : `— (${rec.thickness_source || 'none'})`],
+    ['image', rec.image_size ? `${rec.image_size[0]} × ${rec.image_size[1]} px` : '—'],
+    ['pipeline', total ? `${num(total, 0)} ms` : '—'],
+  ];
+  return h('dl.meta', { 'data-testid': 'meta' }, rows.flatMap(([k, v]) => [h('dt', k), h('dd', { 'data-key': k }, v)]));
+}
+
+function layerToggles(viewer, counts) {
+  const row = (layer, label, color) => {
+    const cb = h('input', { type: 'checkbox', checked: true, 'data-layer': layer, onchange: () => viewer.setLayerVisible(layer, cb.checked) });
+    return h('label.layer', cb, h('span.swatch', { style: { background: color } }), `${label} (${counts[layer] || 0})`);
+  };
+  return h('div.layers', { 'data-testid': 'layers' },
+    row('upper', 'upper edges', COLORS.upper), row('lower', 'lower edges', COLORS.lower),
+    row('features', 'fitted circles & lines', COLORS.fit), row('dimensions', 'dimensions', COLORS.pass),
+    h('div.legend', ['pass', 'near', 'fail'].map((s) => h('span.legend-item', h('span.swatch', { style: { background: COLORS[s] } }), s === 'near' ? 'near limit' : s))),
+  );
+}
+
+export function dimensionTable(rec, onPick) {
+  const units = rec.units || 'mm';
+  const dg = digitsFor(units);
+  const dims = rec.dimensions || [];
+  if (!dims.length) return h('p.muted', 'No dimensions.');
+  const body = dims.map((d, i) => {
+    const st = toleranceState(d);
+    const lim = limitsOf(d);
+    const dev = d.nominal !== null && d.nominal !== undefined && d.value !== null && d.value !== undefined ? d.value - d.nominal : null;
+    return h(`tr.dim.row-${st}`, { 'data-testid': 'dim-row', 'data-name': d.name, 'data-state': st, onclick: () => onPick && onPick(i, d), title: 'Click to find it on the image' },
+      h('td.name', d.name),
+      h('td.num', { 'data-testid': 'dim-value' }, num(d.value, dg)),
+      h('td.num', num(d.nominal, dg)),
+      h('td.num', lim ? `${num(d.tol_lower, dg)} / +${num(d.tol_upper, dg)}` : '—'),
+      h('td.num', dev === null ? '—' : `${dev >= 0 ? '+' : ''}${num(dev, dg)}`),
+      h('td.num', d.uncertainty !== undefined && d.uncertainty !== null ? num(d.uncertainty, dg + 1) : '—'),
+      h('td', chip(st)));
+  });
+  return h('table.grid.dims', { 'data-testid': 'dimensions' },
+    h('thead', h('tr', ['dimension', `value (${units})`, 'nominal', 'tol − / +', 'deviation', 'u (1σ)', 'state'].map((t) => h('th', t)))),
+    h('tbody', body));
+}
+
+function featureTables(rec) {
+  const units = rec.units || 'mm';
+  const f = rec.features || {};
+  const circ = [...(f.circles || []).map((c) => ({ ...c, _k: 'circle' })), ...(f.arcs || []).map((c) => ({ ...c, _k: 'arc' }))];
+  return h('details.features',
+    h('summary', `Features: ${(f.circles || []).length} circles, ${(f.arcs || []).length} arcs, ${(f.lines || []).length} lines`),
+    circ.length ? h('table.grid', h('thead', h('tr', ['id', 'kind', `⌀ (${units})`, 'centre', 'roundness', 'n'].map((t) => h('th', t)))),
+      h('tbody', circ.map((c) => h('tr', { 'data-feature': c.id }, h('td', c.id), h('td', c._k), h('td.num', num(c.diameter, digitsFor(units))), h('td.num', fmtPoint(c.center, units)), h('td.num', num(c.roundness, 4)), h('td.num', c.n_points))))) : null,
+    (f.lines || []).length ? h('table.grid', h('thead', h('tr', ['id', 'from', 'to', 'straightness', 'n'].map((t) => h('th', t)))),
+      h('tbody', f.lines.map((l) => h('tr', { 'data-feature': l.id }, h('td', l.id), h('td.num', fmtPoint(l.p1, units)), h('td.num', fmtPoint(l.p2, units)), h('td.num', num(l.straightness, 4)), h('td.num', l.n_points))))) : null,
+  );
+}
+
+/**
+ * Render a finished (or failed) measurement into `container`.
+ * Returns {viewer, destroy}.
+ */
+export async function renderMeasurement(container, rec, { extra } = {}) {
+  clear(container);
+  const viewerHost = h('div.viewer-host');
+  const side = h('aside.side');
+  container.append(verdictBlock(rec), h('div.result-grid', viewerHost, side));
+  if (rec.status === 'failed') {
+    side.append(metaList(rec));
+    clear(viewerHost, h('div.viewer-empty', 'No result to show.'));
+    return { viewer: null, destroy() {} };
+  }
+  const viewer = new OverlayViewer(viewerHost);
+  window.sgViewer = viewer; // for the browser tests and for debugging from the console
+  const { items, dimIds } = measurementItems(rec);
+  const counts = {};
+  for (const it of items) if (it.type !== 'markers') counts[it.layer] = (counts[it.layer] || 0) + 1;
+  viewer.setItems(items);
+  const table = dimensionTable(rec, (i, d) => {
+    const id = dimIds.get(i);
+    for (const tr of table.querySelectorAll('tr.dim')) tr.classList.remove('picked');
+    const tr = table.querySelectorAll('tr.dim')[i];
+    if (tr) tr.classList.add('picked');
+    if (!id || !viewer.focus(id)) banner(`“${d.name}” has no geometry that can be drawn on the image.`, 'info');
+  });
+  side.append(layerToggles(viewer, counts), h('h3', 'Dimensions'), table, featureTables(rec), h('h3', 'Record'), metaList(rec));
+  if (extra) side.append(extra);
+  try {
+    const url = await blobUrl(`/measurements/${encodeURIComponent(rec.id)}/image`);
+    await viewer.open(url);
+  } catch (err) {
+    viewerHost.prepend(errorBox(err, 'The image could not be loaded'));
+  }
+  return { viewer, destroy() { viewer.destroy(); if (window.sgViewer === viewer) window.sgViewer = null; } };
+}
+
+export function progressBlock() {
+  const bar = h('div.bar-fill');
+  const text = h('span.progress-text', 'uploading…');
+  const el = h('div.progress', { 'data-testid': 'progress' }, h('div.bar', bar), text);
+  return {
+    el,
+    update(rec, elapsedMs) {
+      const p = typeof rec.progress === 'number' ? rec.progress : null;
+      el.dataset.status = rec.status;
+      bar.classList.toggle('indeterminate', p === null && rec.status !== 'done' && rec.status !== 'failed');
+      bar.style.width = p !== null ? `${Math.round(100 * Math.min(1, Math.max(0, p)))}%` : rec.status === 'done' ? '100%' : '';
+      const stage = rec.stage ? ` · ${rec.stage}` : '';
+      text.textContent = `${rec.status}${stage} · ${(elapsedMs / 1000).toFixed(1)} s`;
+    },
+    uploading(file) { el.dataset.status = 'uploading'; bar.classList.add('indeterminate'); text.textContent = `uploading ${file ? file.name : ''}…`; },
+  };
+}
+
+export function reviewPanel(rec, canReview, onDone) {
+  const box = h('div.review', { 'data-testid': 'review' }, h('h3', 'Review'));
+  if (rec.review) {
+    const r = rec.review;
+    box.append(h('p', { 'data-testid': 'review-state' }, chip(r.decision === 'accepted' ? 'pass' : 'fail', r.decision), ` by ${r.by || '?'} at ${fmtTime(r.at)}`), r.comment ? h('blockquote', r.comment) : null);
+  } else box.append(h('p.muted', 'Not reviewed yet.'));
+  if (!canReview || rec.status !== 'done') return box;
+  const comment = h('textarea', { rows: 2, placeholder: 'comment (why)', 'data-testid': 'review-comment' });
+  const msg = h('div');
+  const send = async (decision, btn) => {
+    btn.disabled = true;
+    clear(msg);
+    try {
+      const out = await api(`/measurements/${encodeURIComponent(rec.id)}/review`, { json: { decision, comment: comment.value } });
+      onDone(out);
+    } catch (err) { clear(msg, errorBox(err)); } finally { btn.disabled = false; }
+  };
+  const acc = h('button.ok', { type: 'button', 'data-testid': 'accept', onclick: () => send('accepted', acc) }, 'Accept');
+  const rej = h('button.bad', { type: 'button', 'data-testid': 'reject', onclick: () => send('rejected', rej) }, 'Reject');
+  box.append(comment, h('div.row', acc, rej), msg);
+  return box;
+}

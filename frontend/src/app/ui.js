@@ -1,0 +1,148 @@
+// Small DOM and formatting helpers shared by the views.
+
+/** h('div.cls#id', {attrs}, ...children): build an element. */
+export function h(spec, attrs, ...children) {
+  const m = /^([a-z0-9]+)?((?:[.#][\w-]+)*)$/i.exec(spec);
+  const el = document.createElement((m && m[1]) || 'div');
+  if (m && m[2]) {
+    for (const part of m[2].match(/[.#][\w-]+/g)) {
+      if (part[0] === '.') el.classList.add(part.slice(1)); else el.id = part.slice(1);
+    }
+  }
+  if (attrs && (typeof attrs !== 'object' || attrs instanceof Node || Array.isArray(attrs))) {
+    children.unshift(attrs);
+    attrs = null;
+  }
+  for (const [k, v] of Object.entries(attrs || {})) {
+    if (v === undefined || v === null || v === false) continue;
+    if (k.startsWith('on') && typeof v === 'function') el.addEventListener(k.slice(2), v);
+    else if (k === 'dataset') Object.assign(el.dataset, v);
+    else if (k === 'style' && typeof v === 'object') Object.assign(el.style, v);
+    else if (k in el && typeof v !== 'string') el[k] = v;
+    else el.setAttribute(k, v === true ? '' : v);
+  }
+  append(el, children);
+  return el;
+}
+
+function append(el, children) {
+  for (const c of children.flat(Infinity)) {
+    if (c === undefined || c === null || c === false) continue;
+    el.append(c instanceof Node ? c : document.createTextNode(String(c)));
+  }
+}
+
+export function clear(el, ...children) { el.replaceChildren(); append(el, children); return el; }
+
+/** Format a number with `digits` decimals; '—' for null. */
+export function num(v, digits = 3) {
+  if (v === null || v === undefined || Number.isNaN(v)) return '—';
+  if (typeof v !== 'number') return String(v);
+  return v.toFixed(digits);
+}
+
+export function digitsFor(units) { return units === 'px' ? 2 : 3; }
+
+export function fmtLen(v, units) {
+  if (v === null || v === undefined) return '—';
+  return `${num(v, digitsFor(units))} ${units || ''}`.trim();
+}
+
+export function fmtPoint(p, units) {
+  if (!p) return '—';
+  const d = digitsFor(units);
+  return `(${num(p[0], d)}, ${num(p[1], d)})`;
+}
+
+export function fmtTime(iso) {
+  if (!iso) return '—';
+  const d = new Date(iso);
+  if (Number.isNaN(d.getTime())) return iso;
+  const pad = (n) => String(n).padStart(2, '0');
+  return `${d.getFullYear()}-${pad(d.getMonth() + 1)}-${pad(d.getDate())} ${pad(d.getHours())}:${pad(d.getMinutes())}:${pad(d.getSeconds())}`;
+}
+
+export function shortId(id) { return id === undefined || id === null ? '—' : String(id).slice(0, 8); }
+
+/**
+ * Absolute tolerance limits [lo, hi] of a dimension, or null without a program.
+ * `tol_lower`/`tol_upper` are signed deviations from the nominal (core/parts.py):
+ * the accepted range is nominal + tol_lower … nominal + tol_upper.
+ */
+export function limitsOf(d) {
+  if (d.nominal === null || d.nominal === undefined) return null;
+  if (d.tol_lower === null || d.tol_lower === undefined || d.tol_upper === null || d.tol_upper === undefined) return null;
+  return [d.nominal + d.tol_lower, d.nominal + d.tol_upper];
+}
+
+// A dimension is "near the limit" when it passes but has used more than this share of
+// its half tolerance band (a warning zone, as on an SPC chart's warning limits).
+export const NEAR_LIMIT_SHARE = 0.8;
+
+/** 'pass' | 'near' | 'fail' | 'missing' | 'none' (no tolerance). */
+export function toleranceState(d) {
+  if (d.value === null || d.value === undefined) return 'missing';
+  if (d.pass === false) return 'fail';
+  const lim = limitsOf(d);
+  if (!lim) return d.pass === true ? 'pass' : 'none';
+  const [lo, hi] = lim;
+  if (d.value < lo || d.value > hi) return 'fail';
+  const mid = (lo + hi) / 2;
+  const half = (hi - lo) / 2;
+  if (half > 0 && Math.abs(d.value - mid) > NEAR_LIMIT_SHARE * half) return 'near';
+  return 'pass';
+}
+
+export const STATE_LABEL = { pass: 'pass', near: 'near limit', fail: 'fail', missing: 'missing', none: 'no tolerance' };
+
+export function chip(state, text) {
+  return h(`span.chip.st-${state}`, { 'data-state': state }, text || STATE_LABEL[state] || state);
+}
+
+export function verdictChip(v) {
+  if (v === 'pass') return h('span.chip.st-pass', 'PASS');
+  if (v === 'fail') return h('span.chip.st-fail', 'FAIL');
+  return h('span.chip.st-none', 'no program');
+}
+
+/** A readable error box for an exception (ApiError or anything). */
+export function errorBox(err, prefix) {
+  const msg = err && err.message ? err.message : String(err);
+  return h('div.error', { role: 'alert', 'data-testid': 'error' }, prefix ? `${prefix}: ${msg}` : msg);
+}
+
+let bannerTimer = null;
+export function banner(message, kind = 'error') {
+  const el = document.getElementById('banner');
+  if (!el) return;
+  clear(el, h('span', message), h('button.linkish', { type: 'button', onclick: () => { el.hidden = true; } , 'aria-label': 'dismiss'}, '×'));
+  el.className = `banner-${kind}`;
+  el.hidden = false;
+  clearTimeout(bannerTimer);
+  if (kind !== 'error') bannerTimer = setTimeout(() => { el.hidden = true; }, 4000);
+}
+
+export function field(label, input, hint) {
+  return h('label.field', h('span.lbl', label), input, hint ? h('span.hint', hint) : null);
+}
+
+export function download(blob, filename) {
+  const url = URL.createObjectURL(blob);
+  const a = h('a', { href: url, download: filename });
+  document.body.append(a);
+  a.click();
+  a.remove();
+  setTimeout(() => URL.revokeObjectURL(url), 10000);
+}
+
+/** Busy state on a button while an async action runs; errors go to `errorTarget`. */
+export async function busy(button, fn) {
+  const old = button.textContent;
+  button.disabled = true;
+  button.classList.add('busy');
+  try { return await fn(); } finally {
+    button.disabled = false;
+    button.classList.remove('busy');
+    button.textContent = old;
+  }
+}

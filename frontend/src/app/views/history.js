@@ -1,0 +1,204 @@
+// QA view: measurement history with filters and paging, record detail with review,
+// per-dimension trend with tolerance band and Cp/Cpk, CSV export of the filtered set.
+import { api, query, pollRecord } from '../api.js';
+import { h, clear, field, errorBox, fmtTime, shortId, verdictChip, chip, num, download, banner } from '../ui.js';
+import { renderMeasurement, reviewPanel } from '../result.js';
+import { trendChart } from '../trend.js';
+
+const FILTERS = ['part_id', 'serial_number', 'station', 'verdict', 'since', 'until'];
+
+function listOf(x) { return Array.isArray(x) ? x : (x && x.items) || []; }
+
+// <input type=date> gives a local calendar day; the API wants ISO 8601 instants in UTC.
+function dayStartIso(d) { return d ? new Date(`${d}T00:00:00`).toISOString() : ''; }
+function dayEndIso(d) { return d ? new Date(`${d}T23:59:59.999`).toISOString() : ''; }
+
+function tabs(active) {
+  return h('div.tabs', h('a', { href: '#/history', class: active === 'records' ? 'active' : '' }, 'Records'),
+    h('a', { href: '#/history/trend', class: active === 'trend' ? 'active' : '', 'data-testid': 'tab-trend' }, 'Trend & capability'));
+}
+
+async function partsList() {
+  try { return listOf(await api('/parts')); } catch (_) { return []; }
+}
+
+export async function render(root, segs, params, session) {
+  if (segs[0] === 'trend') return renderTrend(root, params, session);
+  if (segs[0]) return renderRecord(root, segs[0], params, session);
+  return renderList(root, params, session);
+}
+
+function apiFilters(params) {
+  const f = {};
+  for (const k of FILTERS) if (params.get(k)) f[k] = params.get(k);
+  if (f.since) f.since = dayStartIso(f.since);
+  if (f.until) f.until = dayEndIso(f.until);
+  return f;
+}
+
+async function renderList(root, params, session) {
+  const canExport = ['qa', 'admin'].includes(session.me.role);
+  const partSel = h('select', { name: 'part_id', 'data-testid': 'f-part' }, h('option', { value: '' }, 'any part'));
+  const inputs = {
+    part_id: partSel,
+    serial_number: h('input', { type: 'text', name: 'serial_number', placeholder: 'exact', 'data-testid': 'f-serial' }),
+    station: h('input', { type: 'text', name: 'station', placeholder: 'exact', 'data-testid': 'f-station' }),
+    verdict: h('select', { name: 'verdict', 'data-testid': 'f-verdict' }, h('option', { value: '' }, 'any'), h('option', { value: 'pass' }, 'pass'), h('option', { value: 'fail' }, 'fail')),
+    since: h('input', { type: 'date', name: 'since', 'data-testid': 'f-since' }),
+    until: h('input', { type: 'date', name: 'until', 'data-testid': 'f-until' }),
+  };
+  for (const k of FILTERS) if (params.get(k)) inputs[k].value = params.get(k);
+  const limitSel = h('select', { 'data-testid': 'f-limit' }, [10, 25, 50, 100].map((n) => h('option', { value: n, selected: n === Number(params.get('limit') || 25) }, `${n} per page`)));
+  const msg = h('div');
+  const tableHost = h('div', { 'data-testid': 'history' });
+  const pager = h('div.pager');
+  const exportBtn = canExport ? h('button', { type: 'button', 'data-testid': 'export-csv' }, 'Export CSV') : null;
+  const form = h('form.card.filters', {
+    onsubmit: (e) => {
+      e.preventDefault();
+      const q = new URLSearchParams();
+      for (const k of FILTERS) if (inputs[k].value) q.set(k, inputs[k].value);
+      q.set('limit', limitSel.value);
+      const target = `#/history?${q}`;
+      if (location.hash === target) load(null); else location.hash = target;
+    },
+  },
+  field('Part', partSel), field('Serial', inputs.serial_number), field('Station', inputs.station), field('Verdict', inputs.verdict),
+  field('From', inputs.since), field('To', inputs.until), field('Page', limitSel),
+  h('div.row', h('button.primary', { type: 'submit', 'data-testid': 'apply-filters' }, 'Apply'),
+    h('button', { type: 'button', onclick: () => { location.hash = '#/history'; } }, 'Clear'), exportBtn));
+  clear(root, tabs('records'), form, msg, tableHost, pager);
+
+  let partNames = new Map();
+  partsList().then((ps) => {
+    const names = new Map(ps.map((p) => [String(p.id), p.name]));
+    for (const p of ps) partSel.append(h('option', { value: p.id }, p.name));
+    if (params.get('part_id')) partSel.value = params.get('part_id');
+    partNames = names;
+  });
+  const filters = apiFilters(params);
+  const limit = Number(params.get('limit') || 25);
+  const cursors = [null]; // cursor of each page seen so far
+  let page = 0;
+
+  async function load(cursor) {
+    clear(msg);
+    tableHost.classList.add('loading');
+    try {
+      const res = await api(`/measurements${query({ ...filters, limit, cursor })}`);
+      const items = listOf(res);
+      clear(tableHost, items.length ? h('table.grid.history', { 'data-testid': 'history-table' },
+        h('thead', h('tr', ['measured', 'record', 'part', 'serial', 'station', 'verdict', 'review', 'status'].map((t) => h('th', t)))),
+        h('tbody', items.map((m) => h('tr.clickable', { 'data-testid': 'history-row', 'data-id': m.id, 'data-verdict': m.verdict ?? 'none', onclick: () => { location.hash = `#/history/${encodeURIComponent(m.id)}?${params}`; } },
+          h('td', fmtTime(m.created_at)), h('td.mono', shortId(m.id)), h('td', partNames.get(String(m.part_id)) || m.part_name || m.part_id || '—'),
+          h('td', m.serial_number || '—'), h('td', m.station || '—'), h('td', m.status === 'done' ? verdictChip(m.verdict) : '—'),
+          h('td', m.review ? chip(m.review.decision === 'accepted' ? 'pass' : 'fail', m.review.decision) : '—'), h('td', m.status)))))
+        : h('p.muted.pad', { 'data-testid': 'history-empty' }, 'No measurements match these filters.'));
+      const next = res.next_cursor || null;
+      clear(pager,
+        h('button', { type: 'button', disabled: page === 0, 'data-testid': 'prev-page', onclick: () => { page -= 1; load(cursors[page]); } }, '← Newer'),
+        h('span.muted', { 'data-testid': 'page-no' }, `page ${page + 1} · ${items.length} shown`),
+        h('button', { type: 'button', disabled: !next, 'data-testid': 'next-page', onclick: () => { page += 1; cursors[page] = next; load(next); } }, 'Older →'));
+    } catch (err) {
+      clear(tableHost, errorBox(err, 'History could not be loaded'));
+    } finally { tableHost.classList.remove('loading'); }
+  }
+
+  if (exportBtn) {
+    exportBtn.addEventListener('click', async () => {
+      exportBtn.disabled = true;
+      try {
+        const res = await api(`/measurements/export.csv${query(filters)}`, { raw: true });
+        const blob = await res.blob();
+        const stamp = new Date().toISOString().slice(0, 19).replace(/[:T]/g, '-');
+        download(blob, `sheetgauge-measurements-${stamp}.csv`);
+        banner('CSV exported: one row per measurement and dimension, for the filters shown.', 'info');
+      } catch (err) { clear(msg, errorBox(err, 'Export failed')); } finally { exportBtn.disabled = false; }
+    });
+  }
+  await load(null);
+  return null;
+}
+
+async function renderRecord(root, id, params, session) {
+  const back = new URLSearchParams(params);
+  const head = h('div.row', h('a', { href: `#/history${back.toString() ? `?${back}` : ''}`, 'data-testid': 'back' }, '← history'), h('h2.inline', `Measurement ${shortId(id)}`));
+  const host = h('div.result');
+  clear(root, head, host);
+  let current = null;
+  const canReview = ['qa', 'admin'].includes(session.me.role);
+  async function show(rec) {
+    if (current) current.destroy();
+    const extra = reviewPanel(rec, canReview, (updated) => { banner(`Review saved: ${updated.review ? updated.review.decision : 'ok'}.`, 'info'); show(updated); });
+    current = await renderMeasurement(host, rec, { extra });
+  }
+  try {
+    let rec = await api(`/measurements/${encodeURIComponent(id)}`);
+    if (rec.status !== 'done' && rec.status !== 'failed') {
+      host.append(h('p.muted', `Status: ${rec.status}…`));
+      rec = await pollRecord(`/measurements/${encodeURIComponent(id)}`);
+    }
+    await show(rec);
+  } catch (err) {
+    clear(host, errorBox(err, `Measurement ${id}`));
+  }
+  return () => { if (current) current.destroy(); };
+}
+
+async function renderTrend(root, params, session) {
+  const parts = await partsList();
+  const partSel = h('select', { 'data-testid': 't-part' }, h('option', { value: '' }, '— choose a part —'), parts.map((p) => h('option', { value: p.id }, p.name)));
+  const dimSel = h('select', { 'data-testid': 't-dimension' });
+  const since = h('input', { type: 'date', value: params.get('since') || '' });
+  const until = h('input', { type: 'date', value: params.get('until') || '' });
+  const msg = h('div');
+  const chartHost = h('div.chart-host', { 'data-testid': 'trend-chart' });
+  const stats = h('div.stats', { 'data-testid': 'trend-stats' });
+  let chart = null;
+
+  async function loadDims() {
+    clear(dimSel);
+    if (!partSel.value) return;
+    try {
+      const p = await api(`/parts/${encodeURIComponent(partSel.value)}`);
+      const prog = p.program || p;
+      const names = (prog.dimensions || []).map((d) => d.name);
+      for (const n of names) dimSel.append(h('option', { value: n }, n));
+      if (params.get('dimension') && names.includes(params.get('dimension'))) dimSel.value = params.get('dimension');
+    } catch (err) { clear(msg, errorBox(err)); }
+  }
+  partSel.addEventListener('change', loadDims);
+  if (params.get('part_id')) partSel.value = params.get('part_id');
+  await loadDims();
+
+  async function draw() {
+    clear(msg);
+    if (!partSel.value || !dimSel.value) { clear(msg, errorBox('Choose a part and one of its dimensions.')); return; }
+    try {
+      const t = await api(`/measurements/trend${query({ part_id: partSel.value, dimension: dimSel.value, since: dayStartIso(since.value), until: dayEndIso(until.value) })}`);
+      if (chart) chart.destroy();
+      clear(chartHost);
+      chart = trendChart(chartHost, t, dimSel.value);
+      const vals = t.points.map((p) => p.value).filter((v) => v !== null);
+      const mean = vals.reduce((a, b) => a + b, 0) / (vals.length || 1);
+      const sd = vals.length > 1 ? Math.sqrt(vals.reduce((a, b) => a + (b - mean) ** 2, 0) / (vals.length - 1)) : null;
+      const capState = (c) => (c === null || c === undefined ? 'none' : c >= 1.33 ? 'pass' : c >= 1.0 ? 'near' : 'fail');
+      clear(stats,
+        h('div.stat', h('span', 'n'), h('b', { 'data-testid': 'stat-n' }, t.n ?? vals.length)),
+        h('div.stat', h('span', 'Cp'), h('b', { 'data-testid': 'stat-cp' }, num(t.cp, 2)), chip(capState(t.cp), t.cp === null || t.cp === undefined ? 'n/a' : t.cp >= 1.33 ? 'capable' : t.cp >= 1 ? 'marginal' : 'not capable')),
+        h('div.stat', h('span', 'Cpk'), h('b', { 'data-testid': 'stat-cpk' }, num(t.cpk, 2)), chip(capState(t.cpk), t.cpk === null || t.cpk === undefined ? 'n/a' : t.cpk >= 1.33 ? 'capable' : t.cpk >= 1 ? 'marginal' : 'not capable')),
+        h('div.stat', h('span', 'mean'), h('b', num(mean, 4))), h('div.stat', h('span', 'σ'), h('b', num(sd, 4))),
+        h('div.stat', h('span', 'nominal'), h('b', num(t.nominal, 3))),
+        h('div.stat', h('span', 'tolerance'), h('b', `${num(t.tol_lower, 3)} / +${num(t.tol_upper, 3)}`)));
+      if (!t.points.length) clear(msg, h('p.muted', 'No measurements of this dimension in the chosen range.'));
+      history.replaceState(null, '', `#/history/trend?${new URLSearchParams({ part_id: partSel.value, dimension: dimSel.value, since: since.value, until: until.value })}`);
+    } catch (err) { clear(msg, errorBox(err, 'Trend could not be loaded')); }
+  }
+
+  const form = h('form.card.filters', { onsubmit: (e) => { e.preventDefault(); draw(); } },
+    field('Part', partSel), field('Dimension', dimSel), field('From', since), field('To', until),
+    h('div.row', h('button.primary', { type: 'submit', 'data-testid': 'show-trend' }, 'Show trend')));
+  clear(root, tabs('trend'), form, msg, stats, chartHost);
+  if (partSel.value && dimSel.value) await draw();
+  return () => { if (chart) chart.destroy(); };
+}

@@ -1,0 +1,117 @@
+// Operator view: upload (or capture), choose a part program, watch the job, read the result.
+import { api, pollRecord } from '../api.js';
+import { h, clear, field, errorBox, shortId, num } from '../ui.js';
+import { renderMeasurement, progressBlock } from '../result.js';
+
+const STATION_SLOT = 'sheetgauge.station';
+
+async function options(session) {
+  const [partsRes, calRes] = await Promise.allSettled([api('/parts'), api('/calibrations')]);
+  const list = (r) => (r.status === 'fulfilled' ? (Array.isArray(r.value) ? r.value : r.value.items || []) : []);
+  return { parts: list(partsRes), cals: list(calRes).filter((c) => c.status === 'done'), errors: [partsRes, calRes].filter((r) => r.status === 'rejected').map((r) => r.reason) };
+}
+
+export async function render(root, segs, params, session) {
+  let current = null; // {destroy}
+  let abort = new AbortController();
+  const partSel = h('select', { name: 'part_id', 'data-testid': 'part-select' }, h('option', { value: '' }, '— none: automatic dimensions —'));
+  const calSel = h('select', { name: 'calibration_id', 'data-testid': 'calibration-select' },
+    h('option', { value: '' }, 'active calibration'), h('option', { value: 'none' }, 'none: measure in pixels'));
+  const file = h('input', { type: 'file', name: 'image', accept: 'image/png,image/tiff,image/bmp,image/jpeg,.tif,.tiff,.png,.bmp,.jpg,.jpeg', 'data-testid': 'image-file' });
+  const laser = h('input', { type: 'file', name: 'laser_image', accept: 'image/*,.tif,.tiff' });
+  const thick = h('input', { type: 'number', name: 'thickness_mm', step: '0.01', min: '0', placeholder: 'from program / laser' });
+  const serial = h('input', { type: 'text', name: 'serial_number', placeholder: 'optional', 'data-testid': 'serial' });
+  const station = h('input', { type: 'text', name: 'station', value: localStorage.getItem(STATION_SLOT) || '', placeholder: 'optional', 'data-testid': 'station' });
+  const go = h('button.primary.big', { type: 'submit', 'data-testid': 'measure' }, 'Measure');
+  const cap = h('button.big', { type: 'button', 'data-testid': 'capture' }, 'Capture from station');
+  const msg = h('div.msg');
+  const prog = progressBlock();
+  prog.el.hidden = true;
+  const out = h('div.result', { 'data-testid': 'result' });
+
+  const form = h('form.card.controls', { onsubmit: (e) => { e.preventDefault(); submit(); } },
+    h('h2', 'Measure a part'),
+    field('Backlit image', file, 'PNG, TIFF, BMP or JPEG; 8 or 16 bit'),
+    field('Part program', partSel),
+    field('Calibration', calSel),
+    h('details', h('summary', 'More: serial, station, thickness, laser image'),
+      field('Serial number', serial), field('Station', station), field('Thickness (mm)', thick), field('Laser spot image', laser)),
+    h('div.row', go, cap), prog.el, msg);
+  clear(root, h('div.measure-layout', form, out));
+
+  options(session).then(({ parts, cals, errors }) => {
+    for (const p of parts) partSel.append(h('option', { value: p.id }, `${p.name}${p.version ? ` (v${p.version})` : ''}`));
+    for (const c of cals) calSel.append(h('option', { value: c.id }, `${shortId(c.id)} · ${num(c.rms_reprojection_px, 3)} px rms${c.active ? ' · active' : ''}`));
+    const want = params.get('part');
+    if (want) partSel.value = want;
+    if (errors.length) msg.append(errorBox(errors[0], 'Could not load the lists of parts and calibrations'));
+  });
+
+  const show = async (rec) => {
+    if (current) current.destroy();
+    current = await renderMeasurement(out, rec);
+  };
+
+  async function follow(rec) {
+    prog.el.hidden = false;
+    const t0 = performance.now();
+    prog.update(rec, 0);
+    history.replaceState(null, '', `#/measure/${encodeURIComponent(rec.id)}`);
+    if (rec.status !== 'done' && rec.status !== 'failed') {
+      rec = await pollRecord(`/measurements/${encodeURIComponent(rec.id)}`, (r) => prog.update(r, performance.now() - t0), { signal: abort.signal });
+    }
+    prog.update(rec, performance.now() - t0);
+    await show(rec);
+  }
+
+  async function submit() {
+    clear(msg);
+    if (!file.files.length) { msg.append(errorBox('Choose an image file first.')); return; }
+    const fd = new FormData();
+    fd.append('image', file.files[0]);
+    if (partSel.value) fd.append('part_id', partSel.value);
+    if (calSel.value) fd.append('calibration_id', calSel.value);
+    if (thick.value) fd.append('thickness_mm', thick.value);
+    if (serial.value) fd.append('serial_number', serial.value);
+    if (station.value) { fd.append('station', station.value); localStorage.setItem(STATION_SLOT, station.value); }
+    if (laser.files.length) fd.append('laser_image', laser.files[0]);
+    go.disabled = true; cap.disabled = true;
+    prog.el.hidden = false;
+    prog.uploading(file.files[0]);
+    try {
+      const rec = await api('/measurements', { form: fd });
+      await follow(rec);
+    } catch (err) {
+      if (err.name !== 'AbortError') { prog.el.hidden = true; msg.append(errorBox(err, 'Measurement not started')); }
+    } finally { go.disabled = false; cap.disabled = false; }
+  }
+
+  cap.addEventListener('click', async () => {
+    clear(msg);
+    const fd = new FormData();
+    if (partSel.value) fd.append('part_id', partSel.value);
+    if (calSel.value) fd.append('calibration_id', calSel.value);
+    if (serial.value) fd.append('serial_number', serial.value);
+    if (station.value) fd.append('station', station.value);
+    if (thick.value) fd.append('thickness_mm', thick.value);
+    go.disabled = true; cap.disabled = true;
+    prog.el.hidden = false;
+    prog.uploading(null);
+    try {
+      const res = await api('/captures', { form: fd });
+      const m = res.measurement || (res.measurement_id ? { id: res.measurement_id, status: 'queued' } : res);
+      await follow(m);
+    } catch (err) {
+      if (err.name !== 'AbortError') { prog.el.hidden = true; msg.append(errorBox(err, 'Capture failed')); }
+    } finally { go.disabled = false; cap.disabled = false; }
+  });
+
+  if (segs[0]) {
+    try {
+      const rec = await api(`/measurements/${encodeURIComponent(segs[0])}`);
+      await follow(rec);
+    } catch (err) { if (err.name !== 'AbortError') out.append(errorBox(err, `Measurement ${segs[0]}`)); }
+  }
+
+  return () => { abort.abort(); if (current) current.destroy(); };
+}

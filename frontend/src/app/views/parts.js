@@ -1,0 +1,168 @@
+// Parts view: create a part program from a DXF (or JSON), see its nominal drawing, name
+// its dimensions and set their tolerances.
+import { api } from '../api.js';
+import { h, clear, field, errorBox, fmtTime, shortId, num, banner } from '../ui.js';
+
+const SVG = 'http://www.w3.org/2000/svg';
+function s(tag, attrs = {}, ...kids) {
+  const el = document.createElementNS(SVG, tag);
+  for (const [k, v] of Object.entries(attrs)) if (v !== undefined && v !== null) el.setAttribute(k, v);
+  for (const c of kids) if (c) el.append(c instanceof Node ? c : document.createTextNode(String(c)));
+  return el;
+}
+
+function listOf(x) { return Array.isArray(x) ? x : (x && x.items) || []; }
+
+export async function render(root, segs, params, session) {
+  if (segs[0]) return renderPart(root, segs[0], session);
+  return renderList(root, session);
+}
+
+async function renderList(root, session) {
+  const admin = session.me.role === 'admin';
+  const listHost = h('div', { 'data-testid': 'parts' });
+  const name = h('input', { type: 'text', required: true, placeholder: 'e.g. bracket-455', 'data-testid': 'part-name' });
+  const dxf = h('input', { type: 'file', accept: '.dxf', 'data-testid': 'part-dxf' });
+  const json = h('textarea.mono', { rows: 5, placeholder: 'or a part program as JSON', 'data-testid': 'part-json' });
+  const msg = h('div');
+  const go = h('button.primary', { type: 'submit', 'data-testid': 'create-part' }, 'Create part');
+  const form = admin ? h('form.card', {
+    onsubmit: async (e) => {
+      e.preventDefault();
+      clear(msg);
+      const fd = new FormData();
+      fd.append('name', name.value.trim());
+      if (dxf.files.length) fd.append('dxf', dxf.files[0]);
+      else if (json.value.trim()) {
+        try { JSON.parse(json.value); } catch (err) { msg.append(errorBox(`The program is not valid JSON: ${err.message}`)); return; }
+        fd.append('program', json.value);
+      } else { msg.append(errorBox('Choose a DXF file or paste a program.')); return; }
+      go.disabled = true;
+      try {
+        const p = await api('/parts', { form: fd });
+        location.hash = `#/parts/${encodeURIComponent(p.id)}`;
+      } catch (err) { msg.append(errorBox(err, 'Part not created')); } finally { go.disabled = false; }
+    },
+  }, h('h2', 'New part program'), field('Name', name), field('Nominal drawing (DXF: LINE, ARC, CIRCLE, LWPOLYLINE)', dxf), field('…or program JSON', json), go, msg) : null;
+  clear(root, h('div.two-col', h('div', h('h2', 'Part programs'), listHost), form));
+  try {
+    const ps = listOf(await api('/parts'));
+    clear(listHost, ps.length ? h('table.grid', { 'data-testid': 'parts-table' },
+      h('thead', h('tr', ['name', 'id', 'version', 'dimensions', 'created'].map((x) => h('th', x)))),
+      h('tbody', ps.map((p) => h('tr.clickable', { 'data-id': p.id, onclick: () => { location.hash = `#/parts/${encodeURIComponent(p.id)}`; } },
+        h('td', p.name), h('td.mono', shortId(p.id)), h('td', p.version ?? '—'), h('td.num', ((p.program || p).dimensions || []).length), h('td', fmtTime(p.created_at)))))))
+      : h('p.muted', 'No part programs yet.'));
+  } catch (err) { clear(listHost, errorBox(err, 'Parts could not be loaded')); }
+  return null;
+}
+
+// ---------------------------------------------------------------- nominal drawing
+function collectGeometry(prog) {
+  // tolerant of the program's layout: circles {center, diameter|radius}, lines {p1, p2}
+  // or {start, end}, arcs {center, radius, start_angle, end_angle}, polylines {points}
+  const g = { circles: [], lines: [], arcs: [], polys: [], labels: [] };
+  const visit = (o, depth) => {
+    if (!o || depth > 6) return;
+    if (Array.isArray(o)) { for (const x of o) visit(x, depth + 1); return; }
+    if (typeof o !== 'object') return;
+    const c = o.center || o.centre;
+    const r = o.radius ?? (o.diameter !== undefined ? o.diameter / 2 : undefined);
+    if (c && r !== undefined && o.start_angle !== undefined) g.arcs.push({ c, r, a0: o.start_angle, a1: o.end_angle, id: o.id });
+    else if (c && r !== undefined) g.circles.push({ c, r, id: o.id });
+    else if ((o.p1 && o.p2) || (o.start && o.end && Array.isArray(o.start))) g.lines.push({ a: o.p1 || o.start, b: o.p2 || o.end, id: o.id });
+    else if (Array.isArray(o.points) && o.points.length && Array.isArray(o.points[0])) g.polys.push({ pts: o.points, closed: o.closed !== false, id: o.id });
+    for (const [k, v] of Object.entries(o)) if (k !== 'dimensions' && typeof v === 'object') visit(v, depth + 1);
+  };
+  visit(prog, 0);
+  return g;
+}
+
+function drawing(prog) {
+  const g = collectGeometry(prog);
+  const xs = []; const ys = [];
+  const add = (p, r = 0) => { xs.push(p[0] - r, p[0] + r); ys.push(p[1] - r, p[1] + r); };
+  g.circles.forEach((c) => add(c.c, c.r)); g.arcs.forEach((c) => add(c.c, c.r));
+  g.lines.forEach((l) => { add(l.a); add(l.b); }); g.polys.forEach((p) => p.pts.forEach((q) => add(q)));
+  if (!xs.length) return h('p.muted', { 'data-testid': 'drawing' }, 'The program has no geometry to draw.');
+  const x0 = Math.min(...xs); const x1 = Math.max(...xs); const y0 = Math.min(...ys); const y1 = Math.max(...ys);
+  const pad = 0.06 * Math.max(x1 - x0, y1 - y0, 1);
+  const sw = Math.max(x1 - x0, y1 - y0) / 400;
+  // plane frame: y up in the drawing, as on the DXF
+  const root = s('svg', { viewBox: `${x0 - pad} ${-(y1 + pad)} ${x1 - x0 + 2 * pad} ${y1 - y0 + 2 * pad}`, class: 'drawing', 'data-testid': 'drawing', preserveAspectRatio: 'xMidYMid meet' });
+  const gEl = s('g', { transform: 'scale(1,-1)', fill: 'none', stroke: '#22b8ff', 'stroke-width': sw, 'vector-effect': 'non-scaling-stroke' });
+  root.append(gEl);
+  const label = (p, text) => root.append(s('text', { x: p[0], y: -p[1], 'font-size': sw * 14, fill: '#e6edf3', 'text-anchor': 'middle' }, text));
+  for (const c of g.circles) { gEl.append(s('circle', { cx: c.c[0], cy: c.c[1], r: c.r })); if (c.id !== undefined) label([c.c[0], c.c[1] - sw * 5], c.id); }
+  for (const l of g.lines) gEl.append(s('line', { x1: l.a[0], y1: l.a[1], x2: l.b[0], y2: l.b[1] }));
+  for (const a of g.arcs) {
+    const rad = (d) => (d * Math.PI) / 180;
+    const p0 = [a.c[0] + a.r * Math.cos(rad(a.a0)), a.c[1] + a.r * Math.sin(rad(a.a0))];
+    const p1 = [a.c[0] + a.r * Math.cos(rad(a.a1)), a.c[1] + a.r * Math.sin(rad(a.a1))];
+    let sweep = a.a1 - a.a0; if (sweep < 0) sweep += 360;
+    gEl.append(s('path', { d: `M ${p0[0]} ${p0[1]} A ${a.r} ${a.r} 0 ${sweep > 180 ? 1 : 0} 1 ${p1[0]} ${p1[1]}` }));
+  }
+  for (const p of g.polys) gEl.append(s(p.closed ? 'polygon' : 'polyline', { points: p.pts.map((q) => q.join(',')).join(' ') }));
+  return root;
+}
+
+// ---------------------------------------------------------------- dimension editor
+async function renderPart(root, id, session) {
+  const admin = session.me.role === 'admin';
+  let part;
+  try { part = await api(`/parts/${encodeURIComponent(id)}`); } catch (err) { clear(root, errorBox(err, `Part ${id}`)); return null; }
+  const prog = part.program || part;
+  const dims = (prog.dimensions || []).map((d) => ({ ...d }));
+  const defTol = prog.default_tolerance || { lower: -0.05, upper: 0.05 };
+  const defLo = h('input', { type: 'number', step: '0.001', value: defTol.lower ?? defTol.tol_lower ?? -0.05, disabled: !admin });
+  const defHi = h('input', { type: 'number', step: '0.001', value: defTol.upper ?? defTol.tol_upper ?? 0.05, disabled: !admin });
+  const msg = h('div');
+  const tbody = h('tbody');
+  const rowFor = (d, i) => {
+    const inp = (key, type = 'number') => {
+      const el = h('input', { type, step: '0.001', value: d[key] ?? '', disabled: !admin || (type === 'number' && key === 'nominal' && d.nominal_from_drawing), 'data-key': key });
+      el.addEventListener('input', () => { d[key] = type === 'number' ? (el.value === '' ? null : Number(el.value)) : el.value; });
+      return el;
+    };
+    return h('tr', { 'data-testid': 'part-dim', 'data-index': i },
+      h('td', inp('name', 'text')), h('td', d.kind || d.type || '—'),
+      h('td', (d.features || d.feature_ids || d.refs || []).join(', ') || '—'),
+      h('td', inp('nominal')), h('td', inp('tol_lower')), h('td', inp('tol_upper')));
+  };
+  dims.forEach((d, i) => tbody.append(rowFor(d, i)));
+  const save = h('button.primary', { type: 'button', 'data-testid': 'save-part', disabled: !admin }, 'Save (new version)');
+  save.addEventListener('click', async () => {
+    clear(msg);
+    const names = dims.map((d) => d.name);
+    if (names.some((n) => !n)) { msg.append(errorBox('Every dimension needs a name.')); return; }
+    if (new Set(names).size !== names.length) { msg.append(errorBox('Dimension names must be unique.')); return; }
+    for (const d of dims) {
+      if (d.tol_lower !== null && d.tol_upper !== null && d.tol_lower > d.tol_upper) { msg.append(errorBox(`${d.name}: the lower tolerance is above the upper.`)); return; }
+    }
+    save.disabled = true;
+    try {
+      const body = { name: part.name, dimensions: dims, default_tolerance: { lower: Number(defLo.value), upper: Number(defHi.value) } };
+      const p = await api(`/parts/${encodeURIComponent(id)}`, { method: 'PUT', json: body });
+      banner(`Saved ${p.name}${p.version ? ` v${p.version}` : ''}.`, 'info');
+      if (p.id !== undefined && String(p.id) !== String(id)) location.hash = `#/parts/${encodeURIComponent(p.id)}`;
+    } catch (err) { msg.append(errorBox(err, 'Not saved')); } finally { save.disabled = false; }
+  });
+  const del = admin ? h('button.bad', {
+    type: 'button',
+    onclick: async () => {
+      if (!confirm(`Delete part program ${part.name}?`)) return;
+      try { await api(`/parts/${encodeURIComponent(id)}`, { method: 'DELETE' }); location.hash = '#/parts'; } catch (err) { msg.append(errorBox(err, 'Not deleted')); }
+    },
+  }, 'Delete') : null;
+  clear(root,
+    h('div.row', h('a', { href: '#/parts' }, '← parts'), h('h2.inline', `${part.name}${part.version ? ` · v${part.version}` : ''}`),
+      h('a.button', { href: `#/measure?part=${encodeURIComponent(id)}` }, 'Measure this part')),
+    h('div.two-col',
+      h('div.card', h('h3', 'Nominal drawing (plane frame, mm)'), drawing(prog),
+        h('p.muted', `thickness ${prog.thickness_mm !== undefined ? `${num(prog.thickness_mm, 2)} mm` : '—'} · created ${fmtTime(part.created_at)}`)),
+      h('div.card', h('h3', 'Dimensions and tolerances'),
+        h('p.muted', 'Tolerances are signed deviations from the nominal (mm): e.g. −0.05 / +0.05.'),
+        h('div.row', field('default tol −', defLo), field('default tol +', defHi)),
+        h('table.grid.edit', h('thead', h('tr', ['name', 'kind', 'features', 'nominal', 'tol −', 'tol +'].map((x) => h('th', x)))), tbody),
+        h('div.row', save, del), msg)));
+  return null;
+}
