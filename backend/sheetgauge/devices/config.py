@@ -1,0 +1,182 @@
+"""Build the station's devices from the service settings (``SHEETGAUGE_*``).
+
+=================================  =========  ===============================================
+setting (environment variable)     default    meaning
+=================================  =========  ===============================================
+``SHEETGAUGE_STATION_NAME``        station-1  stored with every captured measurement
+``SHEETGAUGE_CAMERA_BACKEND``      sim        ``sim`` | ``opencv`` | ``folder`` | ``genicam``
+``SHEETGAUGE_CAMERA_DEVICE``       0          opencv: index (``0``), ``/dev/video0``, a file or
+                                              URL; genicam: the camera's serial number
+``SHEETGAUGE_CAMERA_WIDTH/HEIGHT``            opencv: the frame size to ask the driver for
+``SHEETGAUGE_CAMERA_EXPOSURE``                exposure (opencv: driver units, V4L2 100 µs;
+                                              genicam: µs); unset: the camera's automatic
+``SHEETGAUGE_CAMERA_GAIN``                    gain (opencv: driver units; genicam: dB)
+``SHEETGAUGE_CAMERA_FLUSH_FRAMES`` 2          opencv: queued frames dropped before a grab
+``SHEETGAUGE_CAMERA_TIMEOUT_S``    5          bound on opening / grabbing
+``SHEETGAUGE_CAMERA_FOLDER``                  folder: the folder images are dropped into
+``SHEETGAUGE_CAMERA_FOLDER_MODE``  new        folder: ``new`` (each file once) | ``cycle``
+``SHEETGAUGE_GENICAM_CTI``                    genicam: the GenTL producer ``.cti`` file
+``SHEETGAUGE_LASER_BACKEND``       sim        ``sim`` | ``serial`` | ``none``
+``SHEETGAUGE_LASER_PORT``                     serial: pyserial port/URL (``/dev/ttyUSB0``)
+``SHEETGAUGE_LASER_BAUDRATE``      115200
+``SHEETGAUGE_LASER_TIMEOUT_S``     1          bound on one reply
+``SHEETGAUGE_LASER_TTL_S``         10         the module's watchdog for each ``ON``
+``SHEETGAUGE_THICKNESS_SOURCE``    laser      ``laser`` (spot image) | ``displacement`` | ``none``
+``SHEETGAUGE_DISPLACEMENT_*``                 ``BACKEND`` (``none``), ``PORT``, ``BAUDRATE``,
+                                              ``TIMEOUT_S``, ``REFERENCE_MM`` (see
+                                              docs/protocols/displacement.md)
+``SHEETGAUGE_SIM_SCENE``                      sim: JSON overrides of the simulated scene
+=================================  =========  ===============================================
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, fields
+
+from .camera import Camera, FolderCamera, GenICamCamera, OpenCVCamera
+from .displacement import DisplacementSensor
+from .laser import LaserModule
+from .station import Station
+
+__all__ = ["DeviceConfig", "build_station", "CAMERA_BACKENDS"]
+
+CAMERA_BACKENDS = ("sim", "opencv", "folder", "genicam")
+
+
+@dataclass(frozen=True)
+class DeviceConfig:
+    station_name: str = "station-1"
+    camera_backend: str = "sim"
+    camera_device: str | None = None
+    camera_width: int | None = None
+    camera_height: int | None = None
+    camera_exposure: float | None = None
+    camera_gain: float | None = None
+    camera_flush_frames: int = 2
+    camera_timeout_s: float = 5.0
+    camera_folder: str | None = None
+    camera_folder_mode: str = "new"
+    genicam_cti: str | None = None
+    laser_backend: str = "sim"
+    laser_port: str | None = None
+    laser_baudrate: int = 115200
+    laser_timeout_s: float = 1.0
+    laser_ttl_s: float = 10.0
+    thickness_source: str = "laser"
+    displacement_backend: str = "none"
+    displacement_port: str | None = None
+    displacement_baudrate: int = 115200
+    displacement_timeout_s: float = 1.0
+    displacement_reference_mm: float | None = None
+    sim_scene: str | None = None
+    max_pixels: int = 50_000_000
+    data_dir: str | None = None
+
+    @classmethod
+    def from_settings(cls, settings) -> "DeviceConfig":
+        """Every field the settings object has; the defaults above for the rest."""
+        kw = {}
+        for f in fields(cls):
+            if hasattr(settings, f.name):
+                v = getattr(settings, f.name)
+                kw[f.name] = str(v) if f.name in ("camera_folder", "data_dir", "genicam_cti") and v is not None else v
+        return cls(**kw)
+
+    def scene_overrides(self) -> dict:
+        if not self.sim_scene:
+            return {}
+        try:
+            d = json.loads(self.sim_scene)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"SHEETGAUGE_SIM_SCENE is not valid JSON: {exc}") from None
+        if not isinstance(d, dict):
+            raise ValueError("SHEETGAUGE_SIM_SCENE must be a JSON object")
+        return d
+
+
+def _camera(cfg: DeviceConfig, sim_laser) -> tuple[Camera, list]:
+    b = cfg.camera_backend
+    if b == "sim":
+        from .sim_camera import SimCamera, SimScene
+
+        scene = SimScene.from_dict(cfg.scene_overrides())
+        return SimCamera(scene, laser=sim_laser, timeout_s=max(cfg.camera_timeout_s, 30.0)), []
+    if b == "opencv":
+        return OpenCVCamera(cfg.camera_device if cfg.camera_device not in (None, "") else 0,
+                            width=cfg.camera_width, height=cfg.camera_height,
+                            flush_frames=cfg.camera_flush_frames, timeout_s=cfg.camera_timeout_s), []
+    if b == "folder":
+        if not cfg.camera_folder:
+            raise ValueError("SHEETGAUGE_CAMERA_BACKEND=folder needs SHEETGAUGE_CAMERA_FOLDER")
+        return FolderCamera(cfg.camera_folder, mode=cfg.camera_folder_mode, max_pixels=cfg.max_pixels,
+                            timeout_s=cfg.camera_timeout_s), []
+    if b == "genicam":
+        return GenICamCamera(cfg.genicam_cti, device=cfg.camera_device or None, timeout_s=cfg.camera_timeout_s), []
+    raise ValueError(f"SHEETGAUGE_CAMERA_BACKEND must be one of {CAMERA_BACKENDS}, got {b!r}")
+
+
+def build_station(cfg: DeviceConfig) -> Station:
+    """The station the settings describe; simulators are started here (and stopped by
+    :meth:`Station.close`)."""
+    sims: list = []
+    laser = displacement = None
+    sim_laser = None
+    backends = {}
+    try:
+        if cfg.laser_backend == "sim":
+            from .sim_serial import SimulatedLaser
+
+            sim_laser = SimulatedLaser(transport="pty").start()
+            sims.append(sim_laser)
+            laser = LaserModule(sim_laser.url, timeout_s=cfg.laser_timeout_s, ttl_s=cfg.laser_ttl_s)
+            backends["laser"] = "sim"
+        elif cfg.laser_backend == "serial":
+            if not cfg.laser_port:
+                raise ValueError("SHEETGAUGE_LASER_BACKEND=serial needs SHEETGAUGE_LASER_PORT")
+            laser = LaserModule(cfg.laser_port, baudrate=cfg.laser_baudrate, timeout_s=cfg.laser_timeout_s,
+                                ttl_s=cfg.laser_ttl_s)
+            backends["laser"] = "serial"
+        elif cfg.laser_backend != "none":
+            raise ValueError(f"SHEETGAUGE_LASER_BACKEND must be sim, serial or none, got {cfg.laser_backend!r}")
+
+        camera, extra = _camera(cfg, sim_laser)
+        sims += extra
+
+        if cfg.displacement_backend == "sim":
+            from .sim_serial import SimulatedDisplacementSensor
+
+            ref = cfg.displacement_reference_mm if cfg.displacement_reference_mm is not None else 50.0
+            height = getattr(getattr(camera, "scene", None), "thickness_mm", 0.0)
+            sim_d = SimulatedDisplacementSensor(transport="pty", reference_mm=ref, height_mm=height).start()
+            sims.append(sim_d)
+            displacement = DisplacementSensor(sim_d.url, reference_mm=ref, timeout_s=cfg.displacement_timeout_s)
+            backends["displacement"] = "sim"
+        elif cfg.displacement_backend == "serial":
+            if not cfg.displacement_port:
+                raise ValueError("SHEETGAUGE_DISPLACEMENT_BACKEND=serial needs SHEETGAUGE_DISPLACEMENT_PORT")
+            displacement = DisplacementSensor(cfg.displacement_port, baudrate=cfg.displacement_baudrate,
+                                              timeout_s=cfg.displacement_timeout_s,
+                                              reference_mm=cfg.displacement_reference_mm)
+            backends["displacement"] = "serial"
+        elif cfg.displacement_backend != "none":
+            raise ValueError("SHEETGAUGE_DISPLACEMENT_BACKEND must be sim, serial or none, "
+                             f"got {cfg.displacement_backend!r}")
+
+        source = cfg.thickness_source
+        if source == "laser" and laser is None:
+            source = "displacement" if displacement is not None else "none"
+        backends["camera"] = cfg.camera_backend
+        lock_path = None
+        if cfg.data_dir:
+            import os
+
+            os.makedirs(cfg.data_dir, exist_ok=True)
+            safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in cfg.station_name)[:64]
+            lock_path = os.path.join(cfg.data_dir, f".capture-{safe}.lock")
+        return Station(cfg.station_name, camera, laser, displacement, thickness_source=source,
+                       laser_ttl_s=cfg.laser_ttl_s, lock_path=lock_path, simulators=sims, backends=backends)
+    except BaseException:
+        for s in sims:
+            s.stop()
+        raise
