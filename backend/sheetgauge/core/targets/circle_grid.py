@@ -305,7 +305,54 @@ def _grow_lattice(P: np.ndarray) -> dict[tuple[int, int], int]:
         assigned = new
         if len(assigned) < 4:
             break
-    return assigned
+    return _normalise_labels(assigned, P)
+
+
+def _unimodular_set(m: int = 2) -> list[np.ndarray]:
+    r = range(-m, m + 1)
+    return [np.array([[a, b], [c, d]]) for a in r for b in r for c in r for d in r if a * d - b * c == 1]
+
+
+_UNIMODULAR = _unimodular_set()
+
+
+def _normalise_labels(assigned: dict[tuple[int, int], int], P: np.ndarray) -> dict[tuple[int, int], int]:
+    """Turn a lattice labelling in any reduced basis into the grid's own axes.
+
+    Under strong tilt a diagonal of the grid can be shorter in the image than one of
+    its axes, so the growth may label along a diagonal; the grid's rectangle is the
+    labelling (among orientation-preserving unimodular changes of basis) with the
+    smallest bounding box. Then a quarter turn makes axis 0 point closest to +u.
+    """
+    if len(assigned) < 4:
+        return assigned
+    keys = np.array(list(assigned.keys()))
+    vals = list(assigned.values())
+    best, bestU = None, None
+    for U in _UNIMODULAR:
+        k = keys @ U.T
+        ext = k.max(0) - k.min(0) + 1
+        score = (int(ext[0] * ext[1]), int(abs(U).sum()))
+        if best is None or score < best:
+            best, bestU = score, U
+    keys = keys @ bestU.T
+    H = _homography_fit(keys.astype(np.float64), P[vals])
+    if H is not None:
+        c = keys.mean(0)
+        d0 = _apply_h(H, np.array([c + [0.5, 0], c - [0.5, 0]]))
+        d0 = d0[0] - d0[1]
+        rots = [np.array([[1, 0], [0, 1]]), np.array([[0, -1], [1, 0]]), np.array([[-1, 0], [0, -1]]), np.array([[0, 1], [-1, 0]])]
+        # axis-0 image direction after (i, j) -> R (i, j): the image of R^-1 e0
+        best_r, best_dot = rots[0], -np.inf
+        for R in rots:
+            e = np.linalg.inv(R) @ np.array([1.0, 0.0])
+            de = _apply_h(H, np.array([c + 0.5 * e, c - 0.5 * e]))
+            de = de[0] - de[1]
+            dot = de[0] / (np.linalg.norm(de) + 1e-12)
+            if dot > best_dot:
+                best_dot, best_r = dot, R
+        keys = keys @ best_r.T
+    return {(int(a), int(b)): v for (a, b), v in zip(keys, vals)}
 
 
 def detect_circle_grid(

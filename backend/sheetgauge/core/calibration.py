@@ -1,0 +1,582 @@
+"""Camera calibration and the measurement plane (paper 000, sec. 3; api-v1 "Calibrations").
+
+What :func:`calibrate` does
+---------------------------
+1. Detects the target in every calibration image (a circle grid, or a board of
+   12-bit ring-coded targets) and pairs the image points with the target's points (mm).
+   Images where the target is not found, or whose size differs, are rejected with the
+   reason; at least three must remain.
+2. Zhang's method through OpenCV's ``calibrateCameraExtended``: pinhole + the
+   5-coefficient distortion of paper 000, eq. 5 (``k1 k2 p1 p2 k3``), keeping the
+   standard deviations OpenCV estimates. Views whose RMS is far above the others'
+   are rejected as outliers and the calibration is repeated.
+3. Beyond the papers, the *perspective bias of ellipse centres*: the centre of the
+   ellipse a tilted circle projects to is not the projection of the circle's centre
+   (NOTES.md: 0.13–0.15 px from ~33° of tilt, invisible in the reprojection error). For
+   every dot, the current camera and pose predict the ellipse the circle projects to
+   (its rim projected through the full lens model and fitted by the same
+   Halir–Flusser fit) and hence the offset between ellipse centre and projected
+   centre; that offset is subtracted from the measured centre and the calibration is
+   repeated until the points stop moving. (For an undistorted image this is the pole of
+   the vanishing line w.r.t. the conic.) The report says how much it changed.
+   Ring-coded targets already give unbiased centres from their radial edges
+   (paper 001); their ellipse-only fallbacks get the same correction.
+4. The measurement plane from ``plane_image``: the target lying on the backlight,
+   ``solvePnP`` with the calibrated camera (iterative, then Levenberg–Marquardt
+   refinement, with the same bias correction); the pattern lies
+   ``plate_thickness_mm`` *above* the measurement plane, so the plane is the pattern's
+   pose lowered by that much (``PlanePose.raised(-plate_thickness_mm)``).
+5. Reports: the mean reprojection error (paper 000, eq. 14) and the RMS (as OpenCV
+   defines it), overall and per image, with every point's residual; the camera height
+   above the measurement plane and the scale near the image centre.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import cv2
+import numpy as np
+
+from sheetgauge.core.camera import CameraModel, PlanePose, backproject_to_plane
+from sheetgauge.core.ellipses import conic_center, fit_ellipses_batch
+from sheetgauge.core.targets.circle_grid import CircleGridNotFound, detect_circle_grid
+from sheetgauge.core.targets.codes import is_valid_code
+
+__all__ = [
+    "CalibrationError",
+    "CalibrationResult",
+    "ImageReport",
+    "NotEnoughImagesError",
+    "PlaneTargetNotFoundError",
+    "TargetSpec",
+    "TargetSpecError",
+    "calibrate",
+    "camera_and_plane",
+    "ellipse_center_bias",
+]
+
+_CALIB_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 300, 1e-15)
+_STD_NAMES = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
+
+
+class CalibrationError(ValueError):
+    """A calibration cannot be computed from the given input (the message says why)."""
+
+
+class TargetSpecError(CalibrationError):
+    """The target JSON is malformed or inconsistent."""
+
+
+class NotEnoughImagesError(CalibrationError):
+    """Fewer than three usable calibration images."""
+
+
+class PlaneTargetNotFoundError(CalibrationError):
+    """The target could not be found (well enough) in the plane image."""
+
+
+# ------------------------------------------------------------------------------------
+# target description
+
+
+@dataclass(frozen=True)
+class TargetSpec:
+    """A parsed, validated api-v1 target description."""
+
+    type: str
+    plate_thickness_mm: float = 0.0
+    rows: int = 0
+    cols: int = 0
+    pitch_mm: float = 0.0
+    diameter_mm: float = 0.0
+    codes: tuple[int, ...] = ()
+    positions_mm: tuple[tuple[float, float], ...] = ()
+    center_radius_mm: float = 0.0
+    ring_inner_radius_mm: float = 0.0
+    ring_outer_radius_mm: float = 0.0
+
+    @classmethod
+    def from_dict(cls, d: Any) -> "TargetSpec":
+        if not isinstance(d, dict):
+            raise TargetSpecError("the target must be a JSON object with a 'type' field")
+        typ = d.get("type")
+
+        def num(key, default=None, positive=True):
+            v = d.get(key, default)
+            if v is None:
+                raise TargetSpecError(f"target field '{key}' is required for type '{typ}'")
+            try:
+                v = float(v)
+            except (TypeError, ValueError):
+                raise TargetSpecError(f"target field '{key}' must be a number, got {d.get(key)!r}") from None
+            if not np.isfinite(v) or (positive and v <= 0):
+                raise TargetSpecError(f"target field '{key}' must be a positive number, got {v}")
+            return v
+
+        plate = num("plate_thickness_mm", 0.0, positive=False)
+        if plate < 0:
+            raise TargetSpecError(f"plate_thickness_mm must be >= 0, got {plate}")
+        if typ == "circle_grid":
+            rows, cols = d.get("rows", 7), d.get("cols", 7)
+            if not (isinstance(rows, int) and isinstance(cols, int)) or rows < 3 or cols < 3:
+                raise TargetSpecError(f"circle_grid rows and cols must be integers >= 3, got {rows!r} x {cols!r}")
+            pitch, dia = num("pitch_mm"), num("diameter_mm")
+            if dia >= pitch:
+                raise TargetSpecError(f"diameter_mm ({dia}) must be smaller than pitch_mm ({pitch})")
+            return cls(type=typ, plate_thickness_mm=plate, rows=rows, cols=cols, pitch_mm=pitch, diameter_mm=dia)
+        if typ == "coded_targets":
+            rc, ri, ro = num("center_radius_mm"), num("ring_inner_radius_mm"), num("ring_outer_radius_mm")
+            if not rc < ri < ro:
+                raise TargetSpecError(
+                    f"need center_radius_mm < ring_inner_radius_mm < ring_outer_radius_mm, got {rc}, {ri}, {ro}"
+                )
+            tl = d.get("targets")
+            if not isinstance(tl, list) or len(tl) < 4:
+                raise TargetSpecError("coded_targets needs a 'targets' list of at least 4 {code, x_mm, y_mm}")
+            codes, pos = [], []
+            for k, t in enumerate(tl):
+                if not isinstance(t, dict) or not {"code", "x_mm", "y_mm"} <= set(t):
+                    raise TargetSpecError(f"targets[{k}] must have code, x_mm and y_mm")
+                c = t["code"]
+                if not isinstance(c, int) or not is_valid_code(c):
+                    raise TargetSpecError(
+                        f"targets[{k}].code = {c!r} is not a valid 12-bit ring code (canonical rotation, "
+                        "at least two bright runs, not 0/4095)"
+                    )
+                try:
+                    x, y = float(t["x_mm"]), float(t["y_mm"])
+                except (TypeError, ValueError):
+                    raise TargetSpecError(f"targets[{k}] x_mm/y_mm must be numbers") from None
+                codes.append(c)
+                pos.append((x, y))
+            if len(set(codes)) != len(codes):
+                raise TargetSpecError("every code may appear only once on a coded board")
+            P = np.array(pos)
+            dmin = np.min(np.linalg.norm(P[:, None] - P[None], axis=2) + np.eye(len(P)) * 1e9)
+            if dmin < 2 * ro:
+                raise TargetSpecError(f"two targets are {dmin:.3g} mm apart, closer than two outer ring radii")
+            return cls(
+                type=typ,
+                plate_thickness_mm=plate,
+                codes=tuple(codes),
+                positions_mm=tuple(pos),
+                center_radius_mm=rc,
+                ring_inner_radius_mm=ri,
+                ring_outer_radius_mm=ro,
+            )
+        raise TargetSpecError(f"unknown target type {typ!r}: use 'circle_grid' or 'coded_targets'")
+
+    @property
+    def n_points(self) -> int:
+        return self.rows * self.cols if self.type == "circle_grid" else len(self.codes)
+
+
+@dataclass(frozen=True)
+class _Observation:
+    """Image points of one view paired with target points; ``radius_mm`` is the circle
+    radius whose ellipse-centre bias must be corrected (NaN for unbiased points)."""
+
+    name: str
+    object_mm: np.ndarray  # (N, 2)
+    measured_px: np.ndarray  # (N, 2) as detected
+    radius_mm: np.ndarray  # (N,)
+    expected: int
+
+
+def _observe(image: np.ndarray, spec: TargetSpec, name: str) -> _Observation:
+    """Detect the target; raises CalibrationError (with the reason) when not usable."""
+    if spec.type == "circle_grid":
+        try:
+            dots = detect_circle_grid(image, spec.rows, spec.cols)
+        except CircleGridNotFound as exc:
+            raise CalibrationError(str(exc)) from None
+        obj = np.array([[d.col * spec.pitch_mm, d.row * spec.pitch_mm] for d in dots], dtype=np.float64)
+        px = np.array([d.center_px for d in dots], dtype=np.float64)
+        rad = np.full(len(dots), spec.diameter_mm / 2)
+        return _Observation(name, obj, px, rad, spec.n_points)
+    from sheetgauge.core.targets.coded import detect_coded_targets
+
+    found = detect_coded_targets(
+        image,
+        ring_inner_ratio=spec.ring_inner_radius_mm / spec.center_radius_mm,
+        ring_outer_ratio=spec.ring_outer_radius_mm / spec.center_radius_mm,
+    )
+    where = {c: p for c, p in zip(spec.codes, spec.positions_mm)}
+    sel = [t for t in found if t.code in where]
+    if len(sel) < 6:
+        raise CalibrationError(
+            f"decoded {len(sel)} of the board's {spec.n_points} coded targets (at least 6 needed)"
+            + (f"; {len(found) - len(sel)} other codes seen that are not on this board" if len(found) > len(sel) else "")
+        )
+    obj = np.array([where[t.code] for t in sel], dtype=np.float64)
+    px = np.array([t.center_px for t in sel], dtype=np.float64)
+    rad = np.array([spec.center_radius_mm if t.method == "ellipse" else np.nan for t in sel])
+    return _Observation(name, obj, px, rad, spec.n_points)
+
+
+# ------------------------------------------------------------------------------------
+# perspective bias of ellipse centres
+
+
+def ellipse_center_bias(
+    camera: CameraModel, rvec: np.ndarray, tvec: np.ndarray, centers_mm: np.ndarray, radius_mm: np.ndarray, n_rim: int = 72
+) -> np.ndarray:
+    """Offset (px) from the projected centre of each circle to the centre of the ellipse
+    fitted to its projected rim, for a pattern at pose ``(rvec, tvec)``.
+
+    Subtracting it from a measured ellipse centre gives the projected circle centre.
+    The rim is projected through the full lens model and fitted by the same
+    Halir–Flusser fit the detector uses, so distortion is included.
+    """
+    c = np.asarray(centers_mm, dtype=np.float64).reshape(-1, 2)
+    r = np.asarray(radius_mm, dtype=np.float64).reshape(-1)
+    t = np.linspace(0, 2 * np.pi, n_rim, endpoint=False)
+    rim = c[:, None, :] + r[:, None, None] * np.stack([np.cos(t), np.sin(t)], -1)[None]
+    pts3 = np.concatenate([rim.reshape(-1, 2), c], axis=0)
+    pts3 = np.column_stack([pts3, np.zeros(len(pts3))])
+    proj, _ = cv2.projectPoints(pts3, np.asarray(rvec, float), np.asarray(tvec, float), camera.camera_matrix, camera.dist_coeffs)
+    proj = proj.reshape(-1, 2)
+    rim_px = proj[: len(c) * n_rim].reshape(len(c), n_rim, 2)
+    ctr_px = proj[len(c) * n_rim :]
+    return conic_center(fit_ellipses_batch(rim_px)) - ctr_px
+
+
+def _corrected(obs: _Observation, camera: CameraModel, rvec, tvec) -> np.ndarray:
+    px = obs.measured_px.copy()
+    m = np.isfinite(obs.radius_mm)
+    if np.any(m):
+        px[m] -= ellipse_center_bias(camera, rvec, tvec, obs.object_mm[m], obs.radius_mm[m])
+    return px
+
+
+# ------------------------------------------------------------------------------------
+# results
+
+
+@dataclass(frozen=True)
+class ImageReport:
+    """One calibration image: points found and their reprojection residuals."""
+
+    name: str
+    points_found: int
+    points_expected: int
+    mean_reprojection_px: float
+    rms_reprojection_px: float
+    points_px: np.ndarray = field(repr=False)
+    residuals_px: np.ndarray = field(repr=False)
+    object_points_mm: np.ndarray = field(repr=False)
+    center_correction_px: np.ndarray = field(repr=False)
+
+    def to_dict(self) -> dict:
+        return {
+            "name": self.name,
+            "points_found": int(self.points_found),
+            "points_expected": int(self.points_expected),
+            "mean_reprojection_px": float(self.mean_reprojection_px),
+            "rms_reprojection_px": float(self.rms_reprojection_px),
+            "points_px": np.round(self.points_px, 5).tolist(),
+            "residuals_px": np.round(self.residuals_px, 6).tolist(),
+            "object_points_mm": np.round(self.object_points_mm, 6).tolist(),
+            "max_center_correction_px": float(np.max(np.linalg.norm(self.center_correction_px, axis=1)))
+            if len(self.center_correction_px)
+            else 0.0,
+        }
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    """A finished calibration; :meth:`to_dict` gives the api-v1 fields plus extras."""
+
+    camera: CameraModel
+    plane: PlanePose
+    pattern_plane: PlanePose
+    rms_reprojection_px: float
+    mean_reprojection_px: float
+    per_image: tuple[ImageReport, ...]
+    rejected_images: tuple[dict, ...]
+    std_intrinsics: dict
+    plane_image: ImageReport
+    center_correction: dict
+    target: TargetSpec
+    mm_per_px: float
+
+    @property
+    def camera_height_mm(self) -> float:
+        return self.plane.camera_height_mm
+
+    def to_dict(self) -> dict:
+        K = self.camera.camera_matrix
+        return {
+            "rms_reprojection_px": float(self.rms_reprojection_px),
+            "mean_reprojection_px": float(self.mean_reprojection_px),
+            "image_size": [int(self.camera.image_size[0]), int(self.camera.image_size[1])],
+            "camera_matrix": K.tolist(),
+            "dist_coeffs": [float(x) for x in self.camera.dist_coeffs[:5]],
+            "plane": {
+                "rvec": [float(x) for x in self.plane.rvec],
+                "tvec": [float(x) for x in self.plane.tvec],
+                "camera_height_mm": float(self.plane.camera_height_mm),
+            },
+            "mm_per_px": float(self.mm_per_px),
+            "per_image": [r.to_dict() for r in self.per_image],
+            "rejected_images": [dict(r) for r in self.rejected_images],
+            "std_deviations": dict(self.std_intrinsics),
+            "plane_image": self.plane_image.to_dict(),
+            "center_correction": dict(self.center_correction),
+            "plate_thickness_mm": float(self.target.plate_thickness_mm),
+            "target_type": self.target.type,
+        }
+
+
+def camera_and_plane(record: dict) -> tuple[CameraModel, PlanePose]:
+    """Rebuild the camera and the measurement plane from a stored calibration record
+    (the dict of :meth:`CalibrationResult.to_dict`, or the API record)."""
+    try:
+        K = np.asarray(record["camera_matrix"], dtype=np.float64).reshape(3, 3)
+        D = np.asarray(record["dist_coeffs"], dtype=np.float64).ravel()
+        size = tuple(int(x) for x in record["image_size"])
+        pl = record["plane"]
+        plane = PlanePose(np.asarray(pl["rvec"], dtype=np.float64), np.asarray(pl["tvec"], dtype=np.float64))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CalibrationError(f"not a complete calibration record ({exc!s}): need camera_matrix, dist_coeffs, image_size, plane.rvec/tvec") from None
+    if len(size) != 2 or D.size < 4:
+        raise CalibrationError("a calibration record needs image_size [w, h] and dist_coeffs [k1, k2, p1, p2, k3]")
+    return CameraModel(K, D, size), plane
+
+
+# ------------------------------------------------------------------------------------
+# the calibration
+
+
+def _errors(obs_px: np.ndarray, obj_mm: np.ndarray, camera: CameraModel, rvec, tvec) -> np.ndarray:
+    P = np.column_stack([obj_mm, np.zeros(len(obj_mm))])
+    proj, _ = cv2.projectPoints(P, rvec, tvec, camera.camera_matrix, camera.dist_coeffs)
+    return obs_px - proj.reshape(-1, 2)
+
+
+def _zhang(obs: Sequence[_Observation], points: Sequence[np.ndarray], size: tuple[int, int], guess: CameraModel | None):
+    objp = [np.column_stack([o.object_mm, np.zeros(len(o.object_mm))]).astype(np.float64) for o in obs]
+    imgp = [p.astype(np.float64).reshape(-1, 1, 2) for p in points]
+    flags = 0
+    K0 = np.eye(3)
+    D0 = np.zeros(5)
+    if guess is not None:
+        flags |= cv2.CALIB_USE_INTRINSIC_GUESS
+        K0, D0 = guess.camera_matrix.copy(), guess.dist_coeffs.copy()
+    rms, K, D, rv, tv, sdi, _sde, pve = cv2.calibrateCameraExtended(
+        objp, imgp, size, K0, D0, flags=flags, criteria=_CALIB_CRITERIA
+    )
+    cam = CameraModel(K, D.ravel()[:5], size)
+    return float(rms), cam, [np.asarray(r).ravel() for r in rv], [np.asarray(t).ravel() for t in tv], sdi.ravel(), pve.ravel()
+
+
+def _to_size(image: np.ndarray) -> tuple[int, int]:
+    a = np.asarray(image)
+    if a.ndim not in (2, 3) or a.shape[0] < 16 or a.shape[1] < 16:
+        raise CalibrationError(f"not an image: array of shape {a.shape}")
+    return int(a.shape[1]), int(a.shape[0])
+
+
+def _solve_plane(camera: CameraModel, obs: _Observation, correct: bool):
+    obj3 = np.column_stack([obs.object_mm, np.zeros(len(obs.object_mm))])
+    px = obs.measured_px
+    ok, rvec, tvec = cv2.solvePnP(obj3, px, camera.camera_matrix, camera.dist_coeffs, flags=cv2.SOLVEPNP_ITERATIVE)
+    if not ok:
+        raise PlaneTargetNotFoundError("the plane image's target pose could not be solved")
+    rvec, tvec = cv2.solvePnPRefineLM(obj3, px, camera.camera_matrix, camera.dist_coeffs, rvec, tvec)
+    for _ in range(5 if correct else 0):
+        newpx = _corrected(obs, camera, rvec, tvec)
+        rvec, tvec = cv2.solvePnPRefineLM(obj3, newpx, camera.camera_matrix, camera.dist_coeffs, rvec.copy(), tvec.copy())
+        if np.max(np.abs(newpx - px)) < 1e-6:
+            px = newpx
+            break
+        px = newpx
+    return rvec.ravel(), tvec.ravel(), px
+
+
+def calibrate(
+    images: Sequence[tuple[str, np.ndarray]],
+    target: dict,
+    plane_image: np.ndarray,
+    *,
+    correct_center_bias: bool = True,
+    max_bias_iterations: int = 6,
+) -> CalibrationResult:
+    """Calibrate the camera and the measurement plane (see the module docstring).
+
+    Parameters
+    ----------
+    images : ``(name, image)`` pairs of the target in different poses (>= 3).
+    target : the api-v1 target JSON (``circle_grid`` or ``coded_targets``).
+    plane_image : the target lying flat on the measurement plane.
+    correct_center_bias : remove the perspective bias of ellipse centres.
+
+    Raises
+    ------
+    TargetSpecError, NotEnoughImagesError, PlaneTargetNotFoundError, CalibrationError
+        (all ``ValueError``) with a message that says what to change.
+    """
+    spec = TargetSpec.from_dict(target)
+    if images is None or len(images) < 3:
+        raise NotEnoughImagesError(
+            f"got {0 if images is None else len(images)} calibration images; at least 3 views of the target "
+            "in different tilted poses are needed (Zhang's method)"
+        )
+    size = None
+    obs: list[_Observation] = []
+    rejected: list[dict] = []
+    for k, item in enumerate(images):
+        try:
+            name, img = item
+        except (TypeError, ValueError):
+            raise CalibrationError(f"images[{k}] must be a (name, image) pair") from None
+        name = str(name)
+        try:
+            sz = _to_size(img)
+            if size is None:
+                size = sz
+            elif sz != size:
+                raise CalibrationError(f"image size {sz[0]}x{sz[1]} differs from the first image's {size[0]}x{size[1]}")
+            obs.append(_observe(img, spec, name))
+        except CalibrationError as exc:
+            rejected.append({"name": name, "reason": str(exc)})
+    if len(obs) < 3:
+        why = "; ".join(f"{r['name']}: {r['reason']}" for r in rejected)
+        raise NotEnoughImagesError(
+            f"only {len(obs)} of {len(images)} calibration images show the target usably (3 needed). {why}"
+        )
+    assert size is not None
+
+    # Zhang's method, then outlier views
+    points = [o.measured_px for o in obs]
+    rms0, cam, rv, tv, sdi, pve = _zhang(obs, points, size, None)
+    while len(obs) > 3:
+        med = float(np.median(pve))
+        worst = int(np.argmax(pve))
+        if pve[worst] <= max(4.0 * med, 0.5):
+            break
+        rejected.append(
+            {"name": obs[worst].name, "reason": f"outlier view: RMS {pve[worst]:.3f} px vs median {med:.3f} px"}
+        )
+        del obs[worst]
+        points = [o.measured_px for o in obs]
+        rms0, cam, rv, tv, sdi, pve = _zhang(obs, points, size, None)
+    cam_uncorrected = cam
+    rms_uncorrected = rms0
+
+    # remove the perspective bias of ellipse centres and recalibrate until stable
+    iters, last_move = 0, 0.0
+    if correct_center_bias and any(np.any(np.isfinite(o.radius_mm)) for o in obs):
+        for iters in range(1, max_bias_iterations + 1):
+            new_points = [_corrected(o, cam, r, t) for o, r, t in zip(obs, rv, tv)]
+            last_move = max(float(np.max(np.abs(a - b))) for a, b in zip(new_points, points))
+            points = new_points
+            _, cam, rv, tv, sdi, pve = _zhang(obs, points, size, cam)
+            if last_move < 1e-5:
+                break
+
+    # per-image reports
+    reports = []
+    all_err = []
+    for o, p, r, t in zip(obs, points, rv, tv):
+        e = _errors(p, o.object_mm, cam, r, t)
+        d = np.linalg.norm(e, axis=1)
+        all_err.append(e)
+        reports.append(
+            ImageReport(
+                name=o.name,
+                points_found=len(p),
+                points_expected=o.expected,
+                mean_reprojection_px=float(d.mean()),
+                rms_reprojection_px=float(np.sqrt(np.mean(d**2))),
+                points_px=p,
+                residuals_px=e,
+                object_points_mm=o.object_mm,
+                center_correction_px=o.measured_px - p,
+            )
+        )
+    E = np.concatenate(all_err)
+    dn = np.linalg.norm(E, axis=1)
+    rms = float(np.sqrt(np.mean(dn**2)))
+    mean = float(dn.mean())
+
+    # the measurement plane
+    try:
+        pobs = _observe(plane_image, spec, "plane_image")
+    except CalibrationError as exc:
+        raise PlaneTargetNotFoundError(f"plane_image: {exc}") from None
+    if _to_size(plane_image) != size:
+        raise PlaneTargetNotFoundError(
+            f"plane_image is {_to_size(plane_image)[0]}x{_to_size(plane_image)[1]}, the calibration images {size[0]}x{size[1]}"
+        )
+    if spec.type == "circle_grid" and len(pobs.object_mm) < spec.n_points:
+        raise PlaneTargetNotFoundError(
+            f"plane_image shows {len(pobs.object_mm)} of the grid's {spec.n_points} dots whole; the whole grid "
+            "must be in view to fix the measurement plane's origin"
+        )
+    prv, ptv, ppx = _solve_plane(cam, pobs, correct_center_bias)
+    pe = _errors(ppx, pobs.object_mm, cam, prv, ptv)
+    pd = np.linalg.norm(pe, axis=1)
+    plane_report = ImageReport(
+        name="plane_image",
+        points_found=len(ppx),
+        points_expected=pobs.expected,
+        mean_reprojection_px=float(pd.mean()),
+        rms_reprojection_px=float(np.sqrt(np.mean(pd**2))),
+        points_px=ppx,
+        residuals_px=pe,
+        object_points_mm=pobs.object_mm,
+        center_correction_px=pobs.measured_px - ppx,
+    )
+    pattern_plane = PlanePose(prv, ptv)
+    plane = pattern_plane.raised(-spec.plate_thickness_mm)  # the pattern is plate_thickness above the plane
+
+    # scale near the image centre
+    w, h = size
+    c = np.array([(w - 1) / 2, (h - 1) / 2])
+    q = backproject_to_plane(cam, plane, np.array([c - [0.5, 0], c + [0.5, 0], c - [0, 0.5], c + [0, 0.5]]))
+    mm_per_px = float((np.linalg.norm(q[1] - q[0]) + np.linalg.norm(q[3] - q[2])) / 2)
+
+    # what the centre correction changed
+    corr = np.concatenate([r.center_correction_px for r in reports])
+    cn = np.linalg.norm(corr, axis=1)
+    unc_plane = None
+    if correct_center_bias and cn.max() > 0:
+        try:
+            urv, utv, _ = _solve_plane(cam_uncorrected, pobs, False)
+            unc_plane = PlanePose(urv, utv).raised(-spec.plate_thickness_mm)
+        except CalibrationError:
+            unc_plane = None
+    Ku, Kc = cam_uncorrected.camera_matrix, cam.camera_matrix
+    correction = {
+        "applied": bool(correct_center_bias and cn.max() > 0),
+        "iterations": int(iters),
+        "last_point_move_px": float(last_move),
+        "mean_correction_px": float(cn.mean()),
+        "max_correction_px": float(cn.max()),
+        "fx_change_px": float(Kc[0, 0] - Ku[0, 0]),
+        "fy_change_px": float(Kc[1, 1] - Ku[1, 1]),
+        "fx_change_percent": float(100 * (Kc[0, 0] - Ku[0, 0]) / Ku[0, 0]),
+        "principal_point_change_px": [float(Kc[0, 2] - Ku[0, 2]), float(Kc[1, 2] - Ku[1, 2])],
+        "dist_coeffs_change": [float(a - b) for a, b in zip(cam.dist_coeffs, cam_uncorrected.dist_coeffs)],
+        "rms_reprojection_before_px": float(rms_uncorrected),
+        "rms_reprojection_after_px": rms,
+        "camera_height_change_mm": float(plane.camera_height_mm - unc_plane.camera_height_mm) if unc_plane else 0.0,
+    }
+    std = {n: float(v) for n, v in zip(_STD_NAMES, sdi[: len(_STD_NAMES)])}
+    return CalibrationResult(
+        camera=cam,
+        plane=plane,
+        pattern_plane=pattern_plane,
+        rms_reprojection_px=rms,
+        mean_reprojection_px=mean,
+        per_image=tuple(reports),
+        rejected_images=tuple(rejected),
+        std_intrinsics=std,
+        plane_image=plane_report,
+        center_correction=correction,
+        target=spec,
+        mm_per_px=mm_per_px,
+    )
