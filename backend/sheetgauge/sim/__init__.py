@@ -1,0 +1,27 @@
+"""SheetGauge station simulator: backlit sheet parts, calibration targets and the laser
+spot rendered through :class:`sheetgauge.core.camera.CameraModel`, with exact truth.
+
+Main entry points::
+
+    from sheetgauge.sim import SimStation, paper_part, small_part
+    img, truth = SimStation.default().render_part(paper_part(3.0), seed=0)
+
+See the module docstrings for the maths: ``raster`` (exact area coverage), ``scene``
+(thick-part silhouettes), ``sensor`` (PSF, noise, quantisation), ``laser``, ``targets``
+(circle grids, ring-coded boards), ``synthetic`` (straight edges and discs).
+"""
+
+from .geometry import Arc, CircleHole, Contour, Dimension, Line, Part, SlotHole, paper_part, rounded_polygon, small_part
+from .laser import Laser, LaserTruth, laser_hit, render_laser
+from .raster import polygon_coverage
+from .scene import PartLayers, PartTruth, SurfaceGreys, part_layers, part_truth, render_part
+from .sensor import Backlight, Sensor, expose
+from .station import SimStation, default_camera, default_plane
+from .truth import fit_ellipse, load_truth, save
+
+__all__ = [
+    "Arc", "Backlight", "CircleHole", "Contour", "Dimension", "Laser", "LaserTruth", "Line", "Part",
+    "PartLayers", "PartTruth", "Sensor", "SimStation", "SlotHole", "SurfaceGreys", "default_camera",
+    "default_plane", "expose", "fit_ellipse", "laser_hit", "load_truth", "paper_part", "part_layers",
+    "part_truth", "polygon_coverage", "render_laser", "render_part", "rounded_polygon", "save", "small_part",
+]

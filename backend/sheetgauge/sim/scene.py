@@ -1,0 +1,404 @@
+"""Backlit sheet parts rendered through the camera, with exact truth.
+
+Maths (thick parts)
+-------------------
+The part is the prism ``S × [0, T]`` on the measurement plane. A pixel's ray is dark iff
+it meets the solid anywhere between ``z = 0`` and ``z = T``. For a projection centre at
+height ``H`` over the nadir ``N`` (any camera tilt), the ray's points at height ``z``
+have plane coordinates ``N + (p0 − N)(H − z)/H`` where ``p0`` is its ground point: the
+ray's xy-shadow between ``z = T`` and ``z = 0`` is a radial segment from the nadir.
+Along a radial line the solid is a union of intervals ``[ρa, ρb]``; the dark set is the
+union of ``[ρa, K ρb]`` with ``K = H/(H − T)``. Hence the silhouette is bounded
+
+* by the *lower* edge (``z = 0``) where the wall faces the nadir (outward normal ``n``
+  with ``n · (p − N) < 0``): the wall is seen above it, e.g. the far side of a hole;
+* by the *upper* edge (``z = T``) where the wall faces away;
+* by the image of the vertical wall line (``p``, ``0 <= z <= T``) where the facing
+  changes (tangency points of arcs, corners).
+
+Walking each contour and switching between the two heights with a vertical generator
+gives closed curves ``ψ`` whose winding number counts the dark intervals covering a
+point (1 inside the dark set, 0 outside; 2 only where two walls' shadows overlap, e.g.
+webs thinner than the wall's apparent width or concave corners, where coverage is
+clipped to 1 and is exact except in the 1–2 pixels where such an overlap meets the
+silhouette). The top face is ``S`` at height ``T`` (always visible). Both are projected
+with the full camera model and rasterised with exact area coverage (:mod:`.raster`).
+
+Radiance: ``L = L_b (1 − c_dark) + g_wall (c_dark − c_top) + g_top c_top`` with the
+backlight field ``L_b`` (uneven), the wall grey and the top-face grey.
+
+Sampling: curves are sampled in mm with chord steps ≤ 0.25 px and chord sagitta ≤ 1e-4
+px (so the polygon equals the curve to 1e-4 px); straight lines map to slightly curved
+image lines under distortion, which the 0.25-px step follows to < 1e-6 px.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sheetgauge.core.camera import CameraModel, PlanePose, project_plane_points
+
+from .geometry import Arc, CircleHole, Contour, Line, Part, SlotHole
+from .raster import polygon_coverage, shoelace_area
+from .sensor import Backlight, Sensor, expose
+from .truth import Record, fit_ellipse
+
+__all__ = [
+    "SurfaceGreys",
+    "PartLayers",
+    "EllipseTruth",
+    "CircleTruth",
+    "SlotTruth",
+    "LineTruth",
+    "ArcTruth",
+    "ContourTruth",
+    "PartTruth",
+    "part_layers",
+    "part_truth",
+    "render_part",
+    "mm_per_px_at_nadir",
+]
+
+_STEP_PX = 0.25
+_SAGITTA_PX = 1e-4
+
+
+@dataclass(frozen=True)
+class SurfaceGreys:
+    """Radiance of the part's surfaces (fractions of full scale)."""
+
+    top: float = 0.08
+    wall: float = 0.30
+
+
+def mm_per_px_at_nadir(camera: CameraModel, plane: PlanePose) -> float:
+    """Ground sampling distance near the nadir, mm per px."""
+    return plane.camera_height_mm / max(camera.fx, camera.fy)
+
+
+def _sample_contour_3d(contour: Contour, nadir: np.ndarray, T: float, step_mm: float, sag_mm: float):
+    """Plane xy and heights of the silhouette curve ψ of one contour (see module doc)."""
+    if T <= 0:
+        xy = contour.sample(step_mm, sag_mm)
+        return xy, np.zeros(len(xy))
+    pieces = contour.facing_pieces(nadir)
+    levels = [T if away else 0.0 for _, away in pieces]
+    xs, hs = [], []
+    n_gen = max(2, int(math.ceil(T / step_mm)))
+    for i, (prim, _) in enumerate(pieces):
+        h_prev, h = levels[i - 1], levels[i]
+        if h_prev != h:
+            k = np.arange(n_gen) / n_gen
+            xs.append(np.broadcast_to(prim.start, (n_gen, 2)))
+            hs.append(h_prev + (h - h_prev) * k)
+        n = prim.n_samples(step_mm, sag_mm)
+        pts = prim.points(np.arange(n) / n)
+        xs.append(pts)
+        hs.append(np.full(n, h))
+    return np.concatenate(xs), np.concatenate(hs)
+
+
+@dataclass(frozen=True)
+class PartLayers:
+    """Exact pixel coverages: ``dark`` (any part of the solid on the ray, in [0, 1]) and
+    ``top`` (the top face); the wall is ``dark − top``."""
+
+    dark: np.ndarray
+    top: np.ndarray
+
+    @property
+    def wall(self) -> np.ndarray:
+        return self.dark - self.top
+
+
+def part_layers(camera: CameraModel, plane: PlanePose, part: Part, shape: tuple[int, int] | None = None) -> PartLayers:
+    """Coverage layers of ``part`` (in the plane frame, thickness ``part.thickness_mm``)."""
+    if shape is None:
+        shape = (camera.image_size[1], camera.image_size[0])
+    T = float(part.thickness_mm)
+    H = plane.camera_height_mm
+    if T >= H:
+        raise ValueError(f"part thickness {T} mm reaches the camera (height {H:.1f} mm)")
+    gsd = mm_per_px_at_nadir(camera, plane)
+    step, sag = _STEP_PX * gsd, _SAGITTA_PX * gsd
+    nadir = plane.nadir_plane_xy()
+    dark_polys, top_polys = [], []
+    for _, _, contour in part.contours():
+        xy, h = _sample_contour_3d(contour, nadir, T, step, sag)
+        dark_polys.append(project_plane_points(camera, plane, xy, h))
+        if T > 0:
+            xt = contour.sample(step, sag)
+            top_polys.append(project_plane_points(camera, plane, xt, T))
+    # orientation: the outer contour is counter-clockwise in the plane frame
+    sign = 1.0 if shoelace_area(dark_polys[0]) > 0 else -1.0
+    dark = polygon_coverage(dark_polys, shape)
+    dark *= sign
+    np.clip(dark, 0.0, 1.0, out=dark)
+    if T > 0:
+        top = polygon_coverage(top_polys, shape)
+        top *= sign
+        np.clip(top, 0.0, 1.0, out=top)
+        np.minimum(top, dark, out=top)
+    else:
+        top = dark
+    return PartLayers(dark, top)
+
+
+# -- truth -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class EllipseTruth(Record):
+    """Ellipse fitted (exactly, for a pinhole) to a projected circle, px."""
+
+    center_px: tuple[float, float]
+    semi_axes_px: tuple[float, float]
+    angle_deg: float
+
+
+@dataclass(frozen=True)
+class CircleTruth(Record):
+    """A round hole: plane-frame centre and diameter; the projections of its 3-D centre
+    at the top (z = T) and bottom (z = 0), and the ellipses of both edge circles."""
+
+    name: str
+    center_mm: tuple[float, float]
+    diameter_mm: float
+    center_top_px: tuple[float, float]
+    center_bottom_px: tuple[float, float]
+    ellipse_top: EllipseTruth
+    ellipse_bottom: EllipseTruth
+    distance_from_nadir_mm: float
+
+
+@dataclass(frozen=True)
+class SlotTruth(Record):
+    name: str
+    center_mm: tuple[float, float]
+    length_mm: float
+    width_mm: float
+    angle_deg: float
+    center_top_px: tuple[float, float]
+    center_bottom_px: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class LineTruth(Record):
+    """A straight segment of the outer contour (named or not)."""
+
+    name: str
+    p1_mm: tuple[float, float]
+    p2_mm: tuple[float, float]
+    p1_top_px: tuple[float, float]
+    p2_top_px: tuple[float, float]
+    p1_bottom_px: tuple[float, float]
+    p2_bottom_px: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class ArcTruth(Record):
+    """An arc of the outer contour (a fillet); angles in degrees, plane frame."""
+
+    contour_id: str
+    center_mm: tuple[float, float]
+    radius_mm: float
+    start_deg: float
+    sweep_deg: float
+    center_top_px: tuple[float, float]
+    center_bottom_px: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class ContourTruth(Record):
+    """A contour's upper edge (z = T) and lower edge (z = 0) in px, and the silhouette
+    boundary ψ (what bounds the backlight), each thinned to at most 2000 points."""
+
+    id: str
+    kind: str
+    top_px: tuple[tuple[float, float], ...]
+    bottom_px: tuple[tuple[float, float], ...]
+    silhouette_px: tuple[tuple[float, float], ...]
+
+
+@dataclass(frozen=True)
+class PartTruth(Record):
+    """Everything known about a rendered part image."""
+
+    part: dict
+    thickness_mm: float
+    image_size: tuple[int, int]
+    camera_matrix: tuple[tuple[float, float, float], ...]
+    dist_coeffs: tuple[float, ...]
+    plane_rvec: tuple[float, float, float]
+    plane_tvec: tuple[float, float, float]
+    camera_height_mm: float
+    nadir_mm: tuple[float, float]
+    nadir_px: tuple[float, float]
+    mm_per_px: float
+    circles: tuple[CircleTruth, ...]
+    slots: tuple[SlotTruth, ...]
+    lines: tuple[LineTruth, ...]
+    arcs: tuple[ArcTruth, ...]
+    contours: tuple[ContourTruth, ...]
+    dimensions: dict[str, float]
+    greys: dict[str, float]
+    sensor: dict
+    seed: int | None = None
+
+    def circle(self, name: str) -> CircleTruth:
+        for c in self.circles:
+            if c.name == name:
+                return c
+        raise KeyError(name)
+
+    def line(self, name: str) -> LineTruth:
+        for ln in self.lines:
+            if ln.name == name:
+                return ln
+        raise KeyError(name)
+
+    def camera(self) -> CameraModel:
+        return CameraModel(np.array(self.camera_matrix), np.array(self.dist_coeffs), self.image_size)
+
+    def plane(self) -> PlanePose:
+        return PlanePose(np.array(self.plane_rvec), np.array(self.plane_tvec))
+
+
+def _t2(a) -> tuple[float, float]:
+    a = np.asarray(a, dtype=np.float64).ravel()
+    return (float(a[0]), float(a[1]))
+
+
+def _thin(px: np.ndarray, n_max: int = 2000) -> tuple[tuple[float, float], ...]:
+    step = max(1, int(math.ceil(len(px) / n_max)))
+    return tuple((float(x), float(y)) for x, y in px[::step])
+
+
+def part_truth(
+    camera: CameraModel,
+    plane: PlanePose,
+    part: Part,
+    *,
+    greys: dict[str, float] | None = None,
+    sensor: Sensor | None = None,
+    seed: int | None = None,
+) -> PartTruth:
+    """The truth record of ``part`` seen by ``camera`` over ``plane``."""
+    T = float(part.thickness_mm)
+    proj = lambda xy, h: project_plane_points(camera, plane, np.asarray(xy, dtype=np.float64).reshape(-1, 2), h)  # noqa: E731
+    nadir = plane.nadir_plane_xy()
+    gsd = mm_per_px_at_nadir(camera, plane)
+    circles, slots = [], []
+    for hole in part.holes:
+        c = np.array(hole.center_mm)
+        if isinstance(hole, CircleHole):
+            ring = hole.contour().sample(10 * gsd, 1e-3 * gsd)
+            e_top = fit_ellipse(proj(ring, T))
+            e_bot = fit_ellipse(proj(ring, 0.0))
+            circles.append(
+                CircleTruth(
+                    hole.name,
+                    _t2(c),
+                    float(hole.diameter_mm),
+                    _t2(proj(c, T)),
+                    _t2(proj(c, 0.0)),
+                    EllipseTruth(*e_top),
+                    EllipseTruth(*e_bot),
+                    float(np.hypot(*(c - nadir))),
+                )
+            )
+        elif isinstance(hole, SlotHole):
+            slots.append(
+                SlotTruth(hole.name, _t2(c), hole.length_mm, hole.width_mm, hole.angle_deg, _t2(proj(c, T)), _t2(proj(c, 0.0)))
+            )
+    names = {v: k for k, v in part.lines.items()}
+    lines, arcs = [], []
+    for i, prim in enumerate(part.outer.primitives):
+        if isinstance(prim, Line):
+            ends = np.array([prim.p0, prim.p1])
+            top, bot = proj(ends, T), proj(ends, 0.0)
+            lines.append(
+                LineTruth(names.get(i, f"outer_{i}"), prim.p0, prim.p1, _t2(top[0]), _t2(top[1]), _t2(bot[0]), _t2(bot[1]))
+            )
+        elif isinstance(prim, Arc):
+            arcs.append(
+                ArcTruth(
+                    "outer",
+                    prim.center,
+                    prim.radius,
+                    math.degrees(prim.start_rad),
+                    math.degrees(prim.sweep_rad),
+                    _t2(proj(prim.center, T)),
+                    _t2(proj(prim.center, 0.0)),
+                )
+            )
+    contours = []
+    for cid, kind, contour in part.contours():
+        xy = contour.sample(0.5 * gsd, 1e-3 * gsd)
+        xs, hs = _sample_contour_3d(contour, nadir, T, 0.5 * gsd, 1e-3 * gsd)
+        contours.append(
+            ContourTruth(cid, kind, _thin(proj(xy, T)), _thin(proj(xy, 0.0)), _thin(project_plane_points(camera, plane, xs, hs)))
+        )
+    return PartTruth(
+        part=part.to_dict(),
+        thickness_mm=T,
+        image_size=camera.image_size,
+        camera_matrix=tuple(tuple(float(v) for v in row) for row in camera.camera_matrix),
+        dist_coeffs=tuple(float(v) for v in camera.dist_coeffs),
+        plane_rvec=tuple(float(v) for v in plane.rvec),
+        plane_tvec=tuple(float(v) for v in plane.tvec),
+        camera_height_mm=plane.camera_height_mm,
+        nadir_mm=_t2(nadir),
+        nadir_px=_t2(proj(nadir, 0.0)),
+        mm_per_px=gsd,
+        circles=tuple(circles),
+        slots=tuple(slots),
+        lines=tuple(lines),
+        arcs=tuple(arcs),
+        contours=tuple(contours),
+        dimensions=part.dimension_values(),
+        greys=dict(greys or {}),
+        sensor=sensor.to_dict() if sensor is not None else {},
+        seed=seed,
+    )
+
+
+def render_part(
+    camera: CameraModel,
+    plane: PlanePose,
+    part: Part,
+    *,
+    sensor: Sensor = Sensor(),
+    backlight: Backlight = Backlight(),
+    greys: SurfaceGreys = SurfaceGreys(),
+    seed: int | None = None,
+    with_truth: bool = True,
+) -> tuple[np.ndarray, PartTruth | None]:
+    """Render a backlit image of ``part`` (placed in the plane frame) and its truth.
+
+    Returns ``(image, truth)``; the image is uint8 (8-bit) or uint16 (12/16-bit).
+    """
+    shape = (camera.image_size[1], camera.image_size[0])
+    layers = part_layers(camera, plane, part, shape)
+    radiance = backlight.field(shape)
+    dark = layers.dark.astype(np.float32)
+    top = layers.top.astype(np.float32)
+    # L = L_b (1 - dark) + wall (dark - top) + top_grey top
+    radiance *= 1.0 - dark
+    radiance += np.float32(greys.wall) * (dark - top)
+    radiance += np.float32(greys.top) * top
+    image = expose(radiance, sensor, seed)
+    truth = None
+    if with_truth:
+        truth = part_truth(
+            camera,
+            plane,
+            part,
+            greys={"backlight": backlight.level, "wall": greys.wall, "top": greys.top},
+            sensor=sensor,
+            seed=seed,
+        )
+    return image, truth
