@@ -66,7 +66,7 @@ export async function api(path, { method, json, form, raw, key, signal } = {}) {
   }
   if (!res.ok) {
     const err = await errorFromResponse(res);
-    if (res.status === 401 && onUnauthorized) onUnauthorized(err);
+    if (res.status === 401 && key === undefined && onUnauthorized) onUnauthorized(err); // not during sign-in
     throw err;
   }
   if (raw) return res;

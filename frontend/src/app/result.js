@@ -68,13 +68,13 @@ export function dimensionTable(rec, onPick) {
       h('td.name', d.name),
       h('td.num', { 'data-testid': 'dim-value' }, num(d.value, dg)),
       h('td.num', num(d.nominal, dg)),
-      h('td.num', lim ? `${num(d.tol_lower, dg)} / +${num(d.tol_upper, dg)}` : '—'),
+      h('td.num.nowrap', lim ? (Math.abs(d.tol_lower + d.tol_upper) < 1e-12 ? `±${num(d.tol_upper, dg)}` : `${num(d.tol_lower, dg)}/+${num(d.tol_upper, dg)}`) : '—'),
       h('td.num', dev === null ? '—' : `${dev >= 0 ? '+' : ''}${num(dev, dg)}`),
       h('td.num', d.uncertainty !== undefined && d.uncertainty !== null ? num(d.uncertainty, dg + 1) : '—'),
       h('td', chip(st)));
   });
   return h('table.grid.dims', { 'data-testid': 'dimensions' },
-    h('thead', h('tr', ['dimension', `value (${units})`, 'nominal', 'tol − / +', 'deviation', 'u (1σ)', 'state'].map((t) => h('th', t)))),
+    h('thead', h('tr', ['dimension', `value ${units}`, 'nominal', 'tolerance', 'deviation', 'u (1σ)', 'state'].map((t) => h('th', t)))),
     h('tbody', body));
 }
 

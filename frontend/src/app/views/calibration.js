@@ -70,7 +70,7 @@ async function renderList(root, session) {
       h('thead', h('tr', ['made', 'record', 'status', 'rms px', 'mean px', 'mm/px', 'images', ''].map((x) => h('th', x)))),
       h('tbody', cals.map((c) => h('tr.clickable', { 'data-id': c.id, onclick: () => { location.hash = `#/calibration/${encodeURIComponent(c.id)}`; } },
         h('td', fmtTime(c.created_at)), h('td.mono', shortId(c.id)), h('td', c.status), h('td.num', num(c.rms_reprojection_px, 4)), h('td.num', num(c.mean_reprojection_px, 4)),
-        h('td.num', num(c.mm_per_px, 5)), h('td.num', (c.per_image || []).length || '—'), h('td', c.active ? chip('pass', 'active') : ''))))))
+        h('td.num', num(c.mm_per_px, 5)), h('td.num', (c.per_image || []).length || '—'), h('td', c.active ? chip('pass', 'active') : '')))))
       : h('p.muted', 'No calibrations yet: measurements are in pixels until one is made and activated.'));
   } catch (err) { clear(listHost, errorBox(err, 'Calibrations could not be loaded')); }
   return null;

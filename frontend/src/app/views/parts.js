@@ -50,7 +50,7 @@ async function renderList(root, session) {
     clear(listHost, ps.length ? h('table.grid', { 'data-testid': 'parts-table' },
       h('thead', h('tr', ['name', 'id', 'version', 'dimensions', 'created'].map((x) => h('th', x)))),
       h('tbody', ps.map((p) => h('tr.clickable', { 'data-id': p.id, onclick: () => { location.hash = `#/parts/${encodeURIComponent(p.id)}`; } },
-        h('td', p.name), h('td.mono', shortId(p.id)), h('td', p.version ?? '—'), h('td.num', ((p.program || p).dimensions || []).length), h('td', fmtTime(p.created_at)))))))
+        h('td', p.name), h('td.mono', shortId(p.id)), h('td', p.version ?? '—'), h('td.num', ((p.program || p).dimensions || []).length), h('td', fmtTime(p.created_at))))))
       : h('p.muted', 'No part programs yet.'));
   } catch (err) { clear(listHost, errorBox(err, 'Parts could not be loaded')); }
   return null;
