@@ -1,0 +1,1 @@
+"""Storage: SQLAlchemy models, Alembic migrations, the image store and small repositories."""

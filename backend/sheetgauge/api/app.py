@@ -1,0 +1,98 @@
+"""The FastAPI application factory."""
+
+from __future__ import annotations
+
+import importlib
+import logging
+from contextlib import asynccontextmanager
+from pathlib import Path
+
+from fastapi import FastAPI
+from fastapi.responses import HTMLResponse
+from starlette.concurrency import run_in_threadpool
+from starlette.routing import Match, Mount
+from starlette.staticfiles import StaticFiles
+
+from sheetgauge import __version__
+from sheetgauge.api import errors
+from sheetgauge.api.deps import AppState
+from sheetgauge.api.limits import BodyLimitMiddleware
+from sheetgauge.api.routers import ROUTERS
+from sheetgauge.settings import Settings
+from sheetgauge.store.db import make_engine, make_sessionmaker
+from sheetgauge.store.imagestore import ImageStore
+from sheetgauge.store.migrate import upgrade
+
+log = logging.getLogger("sheetgauge")
+
+STATIC_DIR = Path(__file__).resolve().parent.parent / "static"
+_NOT_STATIC = ("/api/", "/docs", "/redoc", "/openapi.json")
+
+DESCRIPTION = """Backlit sheet-metal part metrology. Contract: api-v1 (paths, fields, units).
+
+Every endpoint except `GET /api/v1/health` needs `Authorization: Bearer <api key>`;
+errors are `{"error": {"code", "message"}}`. Measurements and calibrations are jobs:
+POST answers 201 with the finished record or 202 while it is queued/running; poll
+`GET` on the record until `status` is `done` or `failed`.
+"""
+
+
+class _FrontendMount(Mount):
+    """The built frontend at ``/``, but never shadowing the API (keeps 404/405 JSON)."""
+
+    def matches(self, scope):
+        path = scope.get("path", "")
+        if scope["type"] == "http" and (path == "/api" or path.startswith(_NOT_STATIC)):
+            return Match.NONE, {}
+        return super().matches(scope)
+
+
+class _Frontend(StaticFiles):
+    async def get_response(self, path, scope):
+        if path in ("", ".", "index.html") and not (STATIC_DIR / "index.html").exists():
+            return HTMLResponse(
+                "<!doctype html><title>SheetGauge</title><h1>SheetGauge</h1>"
+                "<p>The frontend is not built (run <code>make frontend</code>). "
+                "The API is at <a href='/docs'>/docs</a>.</p>"
+            )
+        return await super().get_response(path, scope)
+
+
+def create_app(settings: Settings | None = None, *, run_jobs: bool = True, migrate: bool = True) -> FastAPI:
+    """Build the app. ``run_jobs`` starts the worker pool with the app's lifespan."""
+    settings = settings or Settings()
+    settings.ensure_dirs()
+    engine = make_engine(settings.resolved_database_url)
+    if migrate:
+        upgrade(engine)
+    state = AppState(settings, engine, make_sessionmaker(engine), ImageStore(settings.images_dir))
+
+    @asynccontextmanager
+    async def lifespan(_app: FastAPI):
+        if run_jobs:
+            from sheetgauge.jobs.runner import JobRunner
+
+            state.runner = JobRunner(settings, state.sessions)
+            await run_in_threadpool(state.runner.start)
+        try:
+            yield
+        finally:
+            if state.runner is not None:
+                await run_in_threadpool(state.runner.stop)
+                state.runner = None
+            engine.dispose()
+
+    app = FastAPI(
+        title="SheetGauge",
+        version=__version__,
+        description=DESCRIPTION,
+        lifespan=lifespan,
+    )
+    app.state.sheetgauge = state
+    errors.install(app)
+    for name in ROUTERS:
+        module = importlib.import_module(f"sheetgauge.api.routers.{name}")
+        app.include_router(module.router)
+    app.router.routes.append(_FrontendMount("/", app=_Frontend(directory=STATIC_DIR, html=True, check_dir=False), name="frontend"))
+    app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_upload_bytes)
+    return app

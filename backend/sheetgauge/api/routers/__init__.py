@@ -1,0 +1,17 @@
+"""Routers, one module per resource. Every module listed in ``ROUTERS`` must define
+``router`` (an ``APIRouter``); ``create_app`` includes them all, in this order.
+
+Add a module here to add its endpoints (its paths then need an entry in the role matrix
+of tests/api/test_roles.py, or that test fails).
+"""
+
+ROUTERS = [
+    "health",
+    "me",
+    "keys",
+    "calibrations",
+    "targets",
+    "measurements",
+    "parts",
+    "audit",
+]

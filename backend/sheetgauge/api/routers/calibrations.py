@@ -1,0 +1,256 @@
+"""Calibrations: POST target + images -> a job; list, read, activate, images."""
+
+from __future__ import annotations
+
+import json
+from typing import Annotated, Union
+
+from fastapi import Depends, File, Form, Path, Query, UploadFile
+from fastapi.responses import Response
+from pydantic import Field, TypeAdapter, ValidationError
+from sqlalchemy import and_, or_, select
+from starlette.concurrency import run_in_threadpool
+
+from sheetgauge.api.auth import Principal, require_roles
+from sheetgauge.api.deps import DbSession, State
+from sheetgauge.api.errors import ApiError
+from sheetgauge.api.routers._common import make_router
+from sheetgauge.api.routers.measurements import _display_png, respond_job
+from sheetgauge.api.schemas import Calibration as CalibrationSchema
+from sheetgauge.api.schemas import CalibrationPage, CircleGridTarget, CodedTargetsTarget
+from sheetgauge.api.services import (
+    active_calibration,
+    calibration_dict,
+    decode_cursor,
+    encode_cursor,
+    ensure_image_row,
+    ingest_image,
+    job_attempts,
+    read_upload,
+    wait_for_record,
+)
+from sheetgauge.jobs import lifecycle
+from sheetgauge.store import audit
+from sheetgauge.store.models import Calibration, StoredImage, utcnow
+
+router = make_router("calibrations")
+Admin = Annotated[Principal, Depends(require_roles("admin"))]
+AnyRole = Annotated[Principal, Depends(require_roles("operator", "qa", "mes", "admin"))]
+IdPath = Annotated[str, Path(max_length=64)]
+
+TargetAdapter = TypeAdapter(
+    Annotated[Union[CircleGridTarget, CodedTargetsTarget], Field(discriminator="type")]
+)
+MAX_IMAGES = 200
+
+
+def parse_target(text: str) -> dict:
+    try:
+        raw = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ApiError(422, "invalid_target", f"'target' is not valid JSON: {exc.msg} at position {exc.pos}") from None
+    try:
+        target = TargetAdapter.validate_python(raw)
+    except ValidationError as exc:
+        details = "; ".join(
+            f"{'.'.join(str(p) for p in e['loc']) or 'target'}: {e['msg']}" for e in exc.errors()[:8]
+        )
+        raise ApiError(422, "invalid_target", f"'target' is not a valid target description: {details}") from None
+    if isinstance(target, CodedTargetsTarget):
+        if not (target.center_radius_mm < target.ring_inner_radius_mm < target.ring_outer_radius_mm):
+            raise ApiError(
+                422,
+                "invalid_target",
+                "coded targets need center_radius_mm < ring_inner_radius_mm < ring_outer_radius_mm",
+            )
+        codes = [t.code for t in target.targets]
+        if len(set(codes)) != len(codes):
+            raise ApiError(422, "invalid_target", "coded target codes must be unique")
+    return target.model_dump()
+
+
+def _unique_names(files: list[UploadFile]) -> list[str]:
+    names, seen = [], {}
+    for i, f in enumerate(files):
+        base = (getattr(f, "filename", None) or f"image_{i}").replace("/", "_")[:120] or f"image_{i}"
+        n = seen.get(base, 0)
+        seen[base] = n + 1
+        names.append(base if n == 0 else f"{base}#{n + 1}")
+    return names
+
+
+@router.post(
+    "/calibrations",
+    status_code=202,
+    response_model=CalibrationSchema,
+    responses={201: {"model": CalibrationSchema, "description": "Finished while the request waited"}},
+    summary="Calibrate the camera and the measurement plane (a job)",
+)
+async def post_calibration(
+    state: State,
+    session: DbSession,
+    principal: Admin,
+    target: Annotated[str, Form(max_length=1_000_000, description="target JSON (api-v1)")],
+    images: Annotated[list[UploadFile], File(description="3+ images of the target in different poses")],
+    plane_image: Annotated[UploadFile, File(description="the target lying on the measurement plane")],
+) -> Response:
+    target_dict = parse_target(target)
+    files = [f for f in images if hasattr(f, "read")]
+    if len(files) < 3:
+        raise ApiError(422, "too_few_images", f"calibration needs at least 3 images of the target, got {len(files)}")
+    if len(files) > MAX_IMAGES:
+        raise ApiError(422, "too_many_images", f"at most {MAX_IMAGES} images per calibration")
+    names = _unique_names(files)
+    ingested = []
+    for name, f in zip(names, files, strict=True):
+        data = await read_upload(state, f, f"images[{name}]")
+        ingested.append(await ingest_image(state, data, f"images[{name}]"))
+    plane_data = await read_upload(state, plane_image, "plane_image")
+    plane = await ingest_image(state, plane_data, "plane_image")
+    sizes = {(i.decoded.header.width, i.decoded.header.height) for i in [*ingested, plane]}
+    if len(sizes) != 1:
+        raise ApiError(
+            422,
+            "image_size_mismatch",
+            "all calibration images and the plane image must come from the same camera at the same size; "
+            f"got sizes {sorted(sizes)}",
+        )
+    for img in [*ingested, plane]:
+        ensure_image_row(session, img)
+    plane_name = getattr(plane_image, "filename", None) or "plane_image"
+    cal = Calibration(
+        target=target_dict,
+        images=[{"name": n, "sha256": i.sha256} for n, i in zip(names, ingested, strict=True)],
+        plane_image={"name": plane_name, "sha256": plane.sha256},
+        created_by=principal.name,
+        status="queued",
+    )
+    session.add(cal)
+    session.flush()
+    lifecycle.submit(session, "calibration", cal.id, {}, state.settings.job_max_attempts)
+    audit.record(
+        session,
+        actor=principal.name,
+        actor_role=principal.role,
+        action="calibration.create",
+        object_type="calibration",
+        object_id=cal.id,
+        details={"target_type": target_dict["type"], "images": len(names)},
+    )
+    session.commit()
+    state.notify_jobs()
+    session.close()
+    rec = await wait_for_record(state, Calibration, cal.id, state.settings.sync_wait_s)
+
+    def to_dict(c, attempts):
+        with state.sessions() as s:
+            active = active_calibration(s)
+        return calibration_dict(c, active.id if active else None, attempts)
+
+    return respond_job(state, Calibration, rec, to_dict, state.sessions)
+
+
+@router.get("/calibrations", response_model=CalibrationPage, summary="Calibrations, newest first")
+def list_calibrations(
+    session: DbSession,
+    _p: AnyRole,
+    limit: Annotated[int, Query(ge=1, le=500)] = 50,
+    cursor: Annotated[str | None, Query(max_length=200)] = None,
+) -> dict:
+    q = select(Calibration)
+    if cursor:
+        at, rid = decode_cursor(cursor)
+        q = q.where(or_(Calibration.created_at < at, and_(Calibration.created_at == at, Calibration.id < str(rid))))
+    rows = session.scalars(q.order_by(Calibration.created_at.desc(), Calibration.id.desc()).limit(limit + 1)).all()
+    more = len(rows) > limit
+    rows = rows[:limit]
+    active = active_calibration(session)
+    active_id = active.id if active else None
+    return {
+        "items": [calibration_dict(c, active_id) for c in rows],
+        "next_cursor": encode_cursor(rows[-1].created_at, rows[-1].id) if more else None,
+    }
+
+
+def _get(session, calibration_id: str) -> Calibration:
+    c = session.get(Calibration, calibration_id)
+    if c is None:
+        raise ApiError(404, "calibration_not_found", f"no calibration with id {calibration_id!r}")
+    return c
+
+
+@router.get("/calibrations/{calibration_id}", response_model=CalibrationSchema, summary="One calibration")
+def get_calibration(calibration_id: IdPath, session: DbSession, _p: AnyRole) -> dict:
+    c = _get(session, calibration_id)
+    active = active_calibration(session)
+    return calibration_dict(c, active.id if active else None, job_attempts(session, c.id))
+
+
+@router.post(
+    "/calibrations/{calibration_id}/activate",
+    response_model=CalibrationSchema,
+    summary="Make this calibration the default for new measurements",
+)
+def activate(calibration_id: IdPath, session: DbSession, principal: Admin) -> dict:
+    c = _get(session, calibration_id)
+    if c.status != "done":
+        raise ApiError(409, "calibration_not_ready", f"calibration {c.id} is {c.status}; only a done calibration can be activated")
+    c.activated_at = utcnow()
+    audit.record(
+        session,
+        actor=principal.name,
+        actor_role=principal.role,
+        action="calibration.activate",
+        object_type="calibration",
+        object_id=c.id,
+    )
+    session.commit()
+    return calibration_dict(c, c.id, job_attempts(session, c.id))
+
+
+def _image_by_index(c: Calibration, index: int) -> dict:
+    by_name = {i["name"]: i for i in c.images}
+    by_name.setdefault(c.plane_image["name"], c.plane_image)
+    per_image = (c.result or {}).get("per_image") or []
+    if per_image:
+        if index >= len(per_image):
+            raise ApiError(404, "image_not_found", f"calibration {c.id} has {len(per_image)} images in per_image")
+        ref = by_name.get(per_image[index].get("name"))
+        if ref is not None:
+            return ref
+    if index >= len(c.images):
+        raise ApiError(404, "image_not_found", f"calibration {c.id} has {len(c.images)} images")
+    return c.images[index]
+
+
+@router.get(
+    "/calibrations/{calibration_id}/images/{index}",
+    response_class=Response,
+    responses={200: {"content": {"image/png": {"schema": {"type": "string", "format": "binary"}}}, "description": "8-bit PNG"}},
+    summary="A calibration image (per_image order) as an 8-bit PNG",
+)
+async def get_calibration_image(
+    calibration_id: IdPath, index: Annotated[int, Path(ge=0, le=10_000)], state: State, _p: AnyRole
+) -> Response:
+    with state.sessions() as s:
+        c = _get(s, calibration_id)
+        ref = _image_by_index(c, index)
+        meta = s.get(StoredImage, ref["sha256"])
+        sha, fmt = meta.sha256, meta.format
+    png = await run_in_threadpool(_display_png, state, sha, fmt)
+    return Response(png, media_type="image/png", headers={"Cache-Control": "private, max-age=86400"})
+
+
+@router.get(
+    "/calibrations/{calibration_id}/plane_image",
+    response_class=Response,
+    responses={200: {"content": {"image/png": {"schema": {"type": "string", "format": "binary"}}}, "description": "8-bit PNG"}},
+    summary="The calibration's plane image as an 8-bit PNG",
+)
+async def get_calibration_plane_image(calibration_id: IdPath, state: State, _p: AnyRole) -> Response:
+    with state.sessions() as s:
+        c = _get(s, calibration_id)
+        meta = s.get(StoredImage, c.plane_image["sha256"])
+        sha, fmt = meta.sha256, meta.format
+    png = await run_in_threadpool(_display_png, state, sha, fmt)
+    return Response(png, media_type="image/png", headers={"Cache-Control": "private, max-age=86400"})

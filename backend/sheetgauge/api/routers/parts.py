@@ -1,0 +1,163 @@
+"""Part programs (nominal dimensions and tolerances), from DXF or JSON; versioned."""
+
+from __future__ import annotations
+
+import json
+from typing import Annotated, Any
+
+from fastapi import Depends, File, Form, Path, UploadFile
+from sqlalchemy import select
+
+from sheetgauge.api.auth import Principal, require_roles
+from sheetgauge.api.deps import DbSession, State
+from sheetgauge.api.errors import ApiError
+from sheetgauge.api.routers._common import make_router
+from sheetgauge.api.schemas import Part as PartSchema
+from sheetgauge.api.schemas import PartList
+from sheetgauge.api.services import read_upload
+from sheetgauge.jobs.tasks import jsonable
+from sheetgauge.store import audit
+from sheetgauge.store.models import Part, utcnow
+
+router = make_router("parts")
+Admin = Annotated[Principal, Depends(require_roles("admin"))]
+AnyRole = Annotated[Principal, Depends(require_roles("operator", "qa", "mes", "admin"))]
+IdPath = Annotated[str, Path(max_length=64)]
+
+
+def _parts_module():
+    try:
+        from sheetgauge.core import parts
+    except ImportError as exc:
+        raise ApiError(503, "core_unavailable", f"part programs are not available: {exc}") from None
+    return parts
+
+
+def validate_program(program: dict[str, Any], name: str | None = None) -> dict[str, Any]:
+    """Round-trip through ``PartProgram`` (the core's schema); ValueError -> 422."""
+    parts = _parts_module()
+    if name is not None:
+        program = {**program, "name": name}
+    try:
+        return jsonable(parts.PartProgram.from_dict(program).to_dict())
+    except (ValueError, TypeError, KeyError) as exc:
+        raise ApiError(422, "invalid_part_program", f"invalid part program: {exc}") from None
+
+
+def _out(p: Part) -> dict:
+    return {
+        "id": p.id,
+        "name": p.name,
+        "version": p.version,
+        "source": p.source,
+        "program": p.program,
+        "created_at": p.created_at,
+        "updated_at": p.updated_at,
+        "created_by": p.created_by,
+    }
+
+
+@router.post("/parts", response_model=PartSchema, status_code=201, summary="Create a part program from DXF or JSON")
+async def post_part(
+    state: State,
+    session: DbSession,
+    principal: Admin,
+    name: Annotated[str, Form(min_length=1, max_length=200)],
+    dxf: Annotated[UploadFile | str | None, File(description="a DXF drawing of the part")] = None,
+    program: Annotated[str | None, Form(max_length=5_000_000, description="part program JSON")] = None,
+) -> dict:
+    has_dxf = isinstance(dxf, UploadFile)
+    if has_dxf == bool(program):
+        raise ApiError(422, "missing_field", "send exactly one of 'dxf' (a file) or 'program' (JSON text)")
+    dxf_sha = None
+    if has_dxf:
+        data = await read_upload(state, dxf, "dxf")
+        parts = _parts_module()
+        try:
+            prog = jsonable(parts.part_from_dxf(data).to_dict())
+        except (ValueError, TypeError, KeyError) as exc:
+            raise ApiError(422, "invalid_dxf", f"the DXF file cannot be used: {exc}") from None
+        prog = validate_program(prog, name)
+        dxf_sha = state.images.put(data, "dxf")
+        source = "dxf"
+    else:
+        try:
+            raw = json.loads(program)
+        except json.JSONDecodeError as exc:
+            raise ApiError(422, "invalid_part_program", f"'program' is not valid JSON: {exc.msg}") from None
+        if not isinstance(raw, dict):
+            raise ApiError(422, "invalid_part_program", "'program' must be a JSON object")
+        prog = validate_program(raw, name)
+        source = "json"
+    p = Part(name=name, program=prog, source=source, dxf_sha256=dxf_sha, created_by=principal.name)
+    session.add(p)
+    session.flush()
+    audit.record(
+        session,
+        actor=principal.name,
+        actor_role=principal.role,
+        action="part.create",
+        object_type="part",
+        object_id=p.id,
+        details={"name": name, "source": source, "version": 1},
+    )
+    session.commit()
+    return _out(p)
+
+
+@router.get("/parts", response_model=PartList, summary="Part programs")
+def list_parts(session: DbSession, _p: AnyRole) -> dict:
+    rows = session.scalars(select(Part).where(Part.deleted_at.is_(None)).order_by(Part.name, Part.id)).all()
+    return {"items": [_out(p) for p in rows]}
+
+
+def _get(session, part_id: str) -> Part:
+    p = session.get(Part, part_id)
+    if p is None or p.deleted_at is not None:
+        raise ApiError(404, "part_not_found", f"no part with id {part_id!r}")
+    return p
+
+
+@router.get("/parts/{part_id}", response_model=PartSchema, summary="One part program")
+def get_part(part_id: IdPath, session: DbSession, _p: AnyRole) -> dict:
+    return _out(_get(session, part_id))
+
+
+@router.put("/parts/{part_id}", response_model=PartSchema, summary="Update a part program (new version)")
+def put_part(part_id: IdPath, body: dict[str, Any], session: DbSession, principal: Admin) -> dict:
+    p = _get(session, part_id)
+    name = body.get("name", p.name)
+    if not isinstance(name, str) or not (1 <= len(name) <= 200):
+        raise ApiError(422, "invalid_field", "'name' must be a string of 1 to 200 characters")
+    merged = {**p.program, **{k: v for k, v in body.items() if k != "name"}}
+    p.program = validate_program(merged, name)
+    p.name = name
+    p.version += 1
+    p.updated_at = utcnow()
+    audit.record(
+        session,
+        actor=principal.name,
+        actor_role=principal.role,
+        action="part.update",
+        object_type="part",
+        object_id=p.id,
+        details={"version": p.version, "fields": sorted(body)},
+    )
+    session.commit()
+    return _out(p)
+
+
+@router.delete("/parts/{part_id}", status_code=204, summary="Delete a part program (measurements keep their copy)")
+def delete_part(part_id: IdPath, session: DbSession, principal: Admin) -> None:
+    p = _get(session, part_id)
+    p.deleted_at = utcnow()
+    audit.record(
+        session,
+        actor=principal.name,
+        actor_role=principal.role,
+        action="part.delete",
+        object_type="part",
+        object_id=p.id,
+        details={"name": p.name, "version": p.version},
+    )
+    session.commit()

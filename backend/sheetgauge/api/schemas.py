@@ -1,0 +1,228 @@
+"""Pydantic schemas of the REST API (apart from the ORM models in ``store.models``).
+
+Records allow extra fields: the metrology core may add more than api-v1 requires, and
+api-v1 welcomes more fields.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+JobStatus = Literal["queued", "running", "done", "failed"]
+Role = Literal["operator", "qa", "mes", "admin"]
+
+
+class ErrorDetail(BaseModel):
+    code: str = Field(description="stable snake_case code")
+    message: str = Field(description="what a person can act on")
+
+
+class ErrorResponse(BaseModel):
+    error: ErrorDetail
+
+
+class Health(BaseModel):
+    status: Literal["ok"]
+    version: str
+
+
+class Me(BaseModel):
+    name: str
+    role: Role
+
+
+class KeyCreate(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    name: str = Field(min_length=1, max_length=200)
+    role: Role
+
+
+class KeyOut(BaseModel):
+    id: str
+    name: str
+    role: Role
+    prefix: str = Field(description="first characters of the key, to recognise it")
+    created_at: datetime
+    created_by: str | None
+
+
+class KeyCreated(KeyOut):
+    key: str = Field(description="the API key; shown only once")
+
+
+class KeyList(BaseModel):
+    items: list[KeyOut]
+
+
+class Review(BaseModel):
+    decision: Literal["accepted", "rejected"]
+    comment: str
+    by: str
+    at: datetime
+
+
+class ReviewIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    decision: Literal["accepted", "rejected"]
+    comment: str = Field("", max_length=5000)
+
+
+class Measurement(BaseModel):
+    model_config = ConfigDict(extra="allow")
+    id: str
+    status: JobStatus
+    created_at: datetime
+    finished_at: datetime | None = None
+    created_by: str | None = None
+    units: Literal["mm", "px"]
+    calibration_id: str | None
+    part_id: str | None
+    part_version: int | None = None
+    thickness_mm: float | None
+    thickness_source: Literal["given", "part", "laser", "none"]
+    image_size: list[int] = Field(description="[width, height] in px")
+    image_sha256: str
+    serial_number: str | None = None
+    station: str | None = None
+    verdict: Literal["pass", "fail"] | None = None
+    features: dict[str, Any] | None = None
+    contours: list[Any] | None = None
+    dimensions: list[Any] | None = None
+    timings_ms: dict[str, Any] | None = None
+    error: str | None = None
+    error_code: str | None = None
+    attempts: int | None = None
+    review: Review | None = None
+
+
+class MeasurementPage(BaseModel):
+    items: list[Measurement]
+    next_cursor: str | None
+
+
+class ImageRef(BaseModel):
+    name: str
+    sha256: str
+
+
+class Calibration(BaseModel):
+    model_config = ConfigDict(extra="allow")
+    id: str
+    status: JobStatus
+    created_at: datetime
+    finished_at: datetime | None = None
+    created_by: str | None = None
+    active: bool
+    activated_at: datetime | None = None
+    target: dict[str, Any]
+    images: list[ImageRef]
+    plane_image: ImageRef
+    error: str | None = None
+    error_code: str | None = None
+    attempts: int | None = None
+    rms_reprojection_px: float | None = None
+    mean_reprojection_px: float | None = None
+    image_size: list[int] | None = None
+    camera_matrix: list[list[float]] | None = None
+    dist_coeffs: list[float] | None = None
+    plane: dict[str, Any] | None = None
+    mm_per_px: float | None = None
+    per_image: list[dict[str, Any]] | None = None
+
+
+class CalibrationPage(BaseModel):
+    items: list[Calibration]
+    next_cursor: str | None
+
+
+class CircleGridTarget(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    type: Literal["circle_grid"]
+    rows: int = Field(ge=2, le=1000)
+    cols: int = Field(ge=2, le=1000)
+    pitch_mm: float = Field(gt=0)
+    diameter_mm: float = Field(gt=0)
+    plate_thickness_mm: float = Field(0.0, ge=0)
+
+
+class CodedTargetPosition(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    code: int = Field(ge=1, le=4094)
+    x_mm: float
+    y_mm: float
+
+
+class CodedTargetsTarget(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    type: Literal["coded_targets"]
+    plate_thickness_mm: float = Field(0.0, ge=0)
+    targets: list[CodedTargetPosition] = Field(min_length=4)
+    center_radius_mm: float = Field(gt=0)
+    ring_inner_radius_mm: float = Field(gt=0)
+    ring_outer_radius_mm: float = Field(gt=0)
+
+
+class DetectedTargets(BaseModel):
+    targets: list[dict[str, Any]]
+
+
+class Part(BaseModel):
+    model_config = ConfigDict(extra="allow")
+    id: str
+    name: str
+    version: int
+    source: Literal["dxf", "json"]
+    program: dict[str, Any]
+    created_at: datetime
+    updated_at: datetime
+    created_by: str | None = None
+
+
+class PartList(BaseModel):
+    items: list[Part]
+
+
+class PartUpdate(BaseModel):
+    model_config = ConfigDict(extra="allow")
+    name: str | None = Field(None, min_length=1, max_length=200)
+
+
+class AuditOut(BaseModel):
+    id: int
+    at: datetime
+    actor: str
+    actor_role: str | None
+    action: str
+    object_type: str
+    object_id: str | None
+    details: dict[str, Any] | None
+
+
+class AuditPage(BaseModel):
+    items: list[AuditOut]
+    next_cursor: str | None
+
+
+class TrendPoint(BaseModel):
+    measurement_id: str
+    created_at: datetime
+    value: float
+    pass_: bool | None = Field(alias="pass", serialization_alias="pass")
+    model_config = ConfigDict(populate_by_name=True)
+
+
+class Trend(BaseModel):
+    part_id: str
+    dimension: str
+    points: list[TrendPoint]
+    nominal: float | None
+    tol_lower: float | None
+    tol_upper: float | None
+    mean: float | None
+    std: float | None
+    cp: float | None
+    cpk: float | None
+    n: int

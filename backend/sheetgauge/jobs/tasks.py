@@ -1,0 +1,164 @@
+"""What each job kind does. A task reads its inputs (record + image files), calls the
+metrology core, and returns a JSON-ready result; it never writes job state itself.
+
+Core modules are imported inside the task so the service starts, and fails such jobs
+with a clear reason, even where a core module is missing.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from sqlalchemy.orm import Session, sessionmaker
+
+from sheetgauge.settings import Settings
+from sheetgauge.store.imagefile import decode
+from sheetgauge.store.imagestore import ImageStore
+from sheetgauge.store.models import Calibration, Measurement, StoredImage
+
+
+class TaskError(Exception):
+    """A clean, expected failure with a stable code (shown as the record's ``error``)."""
+
+    def __init__(self, code: str, message: str):
+        super().__init__(message)
+        self.code = code
+        self.message = message
+
+
+@dataclass
+class TaskContext:
+    settings: Settings
+    sessions: sessionmaker[Session]
+    images: ImageStore
+
+    def load_grey(self, sha256: str) -> np.ndarray:
+        with self.sessions() as s:
+            meta = s.get(StoredImage, sha256)
+            if meta is None:
+                raise TaskError("image_missing", f"image {sha256} is not in the store")
+            fmt = meta.format
+        try:
+            data = self.images.get(sha256, fmt)
+        except OSError as exc:
+            raise TaskError("image_missing", f"image {sha256} cannot be read from the store: {exc}") from exc
+        return decode(data, self.settings.max_pixels).grey
+
+
+def jsonable(value: Any) -> Any:
+    """Numpy scalars/arrays -> Python; NaN/inf -> None (JSON has no such numbers)."""
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return jsonable(value.tolist())
+    if isinstance(value, (np.bool_, bool)):
+        return bool(value)
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        f = float(value)
+        return f if math.isfinite(f) else None
+    return value
+
+
+def calibration_record(cal: Calibration) -> dict[str, Any]:
+    """The api-v1 calibration record (what ``camera_and_plane`` rebuilds a camera from)."""
+    rec: dict[str, Any] = dict(cal.result or {})
+    rec.update(id=cal.id, status=cal.status, target=cal.target)
+    return rec
+
+
+def run_measurement(ctx: TaskContext, record_id: str, params: dict) -> dict:
+    with ctx.sessions() as s:
+        m = s.get(Measurement, record_id)
+        if m is None:
+            raise TaskError("record_missing", f"measurement {record_id} no longer exists")
+        cal = s.get(Calibration, m.calibration_id) if m.calibration_id else None
+        cal_rec = calibration_record(cal) if cal is not None else None
+        image_sha, laser_sha = m.image_sha256, m.laser_image_sha256
+        program, thickness, source = m.part_program, m.thickness_mm, m.thickness_source
+    image = ctx.load_grey(image_sha)
+
+    camera = plane = None
+    if cal_rec is not None:
+        if cal_rec.get("status") != "done":
+            raise TaskError("calibration_not_ready", f"calibration {cal_rec['id']} is not done")
+        from sheetgauge.core.calibration import camera_and_plane
+
+        camera, plane = camera_and_plane(cal_rec)
+    part = None
+    if program is not None:
+        from sheetgauge.core.parts import PartProgram
+
+        part = PartProgram.from_dict(program)
+    if thickness is None and laser_sha is not None:
+        thickness, source = _thickness_from_laser(ctx, laser_sha)
+
+    from sheetgauge.core.pipeline import measure_part
+
+    result = measure_part(image, camera=camera, plane=plane, thickness_mm=thickness, part=part)
+    out = jsonable(result.to_dict())
+    out.setdefault("thickness_mm", thickness)
+    out["thickness_source"] = source
+    return out
+
+
+def _thickness_from_laser(ctx: TaskContext, laser_sha: str) -> tuple[float, str]:
+    laser_image = ctx.load_grey(laser_sha)
+    from sheetgauge.core import thickness as th
+
+    estimate = getattr(th, "thickness_from_laser_image", None)
+    if estimate is None:
+        raise TaskError(
+            "laser_unavailable",
+            "thickness from a laser image is not available in this version; send thickness_mm",
+        )
+    return float(estimate(laser_image)), "laser"
+
+
+def run_calibration(ctx: TaskContext, record_id: str, params: dict) -> dict:
+    with ctx.sessions() as s:
+        cal = s.get(Calibration, record_id)
+        if cal is None:
+            raise TaskError("record_missing", f"calibration {record_id} no longer exists")
+        target, images, plane_ref = cal.target, list(cal.images), dict(cal.plane_image)
+    loaded = [(item["name"], ctx.load_grey(item["sha256"])) for item in images]
+    plane_image = ctx.load_grey(plane_ref["sha256"])
+
+    from sheetgauge.core.calibration import calibrate
+
+    result = calibrate(loaded, target, plane_image)
+    return jsonable(result.to_dict())
+
+
+def run_sleep(ctx: TaskContext, record_id: str | None, params: dict) -> dict:
+    """Internal test kind: records each start in a marker file, then sleeps."""
+    marker = params.get("marker")
+    if marker:
+        with open(marker, "a") as f:
+            f.write(f"{os.getpid()}\n")
+    time.sleep(float(params.get("seconds", 0.0)))
+    if params.get("fail"):
+        raise ValueError(str(params["fail"]))
+    return {"slept_s": float(params.get("seconds", 0.0))}
+
+
+TASKS: dict[str, Callable[[TaskContext, str | None, dict], dict]] = {
+    "measurement": run_measurement,
+    "calibration": run_calibration,
+}
+
+
+def available_kinds(settings: Settings) -> dict[str, Callable]:
+    kinds = dict(TASKS)
+    if settings.enable_test_jobs:
+        kinds["_sleep"] = run_sleep
+    return kinds

@@ -1,0 +1,101 @@
+"""A worker process: claims queued jobs from the database and runs them one at a time.
+
+Workers are started with the ``spawn`` method by the runner's supervisor thread. A worker
+dies with its server (``PR_SET_PDEATHSIG`` plus a parent check between jobs), and all its
+writes are fenced by the job's claim token, so a worker cut off mid-job loses nothing: the
+supervisor (or the next server start) re-queues the job.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import logging
+import os
+import select
+import signal
+import traceback
+
+from sheetgauge.jobs import lifecycle
+from sheetgauge.jobs.tasks import TaskContext, TaskError, available_kinds
+from sheetgauge.settings import Settings
+from sheetgauge.store.db import make_engine, make_sessionmaker
+from sheetgauge.store.imagefile import ImageError
+from sheetgauge.store.imagestore import ImageStore
+
+log = logging.getLogger("sheetgauge.jobs")
+
+PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    except OSError:  # not Linux: the parent check between jobs still applies
+        pass
+
+
+def execute(ctx: TaskContext, claimed: lifecycle.ClaimedJob, kinds: dict) -> str:
+    """Run one claimed job and record its outcome; returns the final status."""
+    task = kinds.get(claimed.kind)
+    try:
+        if task is None:
+            raise TaskError("unknown_job_kind", f"no task for job kind {claimed.kind!r}")
+        result = task(ctx, claimed.record_id, claimed.params)
+    except TaskError as exc:
+        lifecycle.finish_failed(ctx.sessions, claimed, exc.code, exc.message)
+        return "failed"
+    except ImageError as exc:
+        lifecycle.finish_failed(ctx.sessions, claimed, exc.code, exc.message)
+        return "failed"
+    except ImportError as exc:
+        lifecycle.finish_failed(
+            ctx.sessions,
+            claimed,
+            "core_unavailable",
+            f"the metrology core needed for this job is not available: {exc}",
+        )
+        return "failed"
+    except ValueError as exc:
+        # The core's way of saying "this input cannot be measured", with a reason.
+        lifecycle.finish_failed(ctx.sessions, claimed, "invalid_input", str(exc) or type(exc).__name__)
+        return "failed"
+    except Exception as exc:  # a bug: fail the job with the reason, keep the worker alive
+        log.error("job %s (%s) crashed:\n%s", claimed.id, claimed.kind, traceback.format_exc())
+        lifecycle.finish_failed(
+            ctx.sessions, claimed, "internal_error", f"internal error: {type(exc).__name__}: {exc}"
+        )
+        return "failed"
+    lifecycle.finish_done(ctx.sessions, claimed, result)
+    return "done"
+
+
+def _wait_for_wake(fd: int, timeout_s: float) -> None:
+    ready, _, _ = select.select([fd], [], [], timeout_s)
+    if ready:
+        try:
+            os.read(fd, 4096)  # drain: many notifications are one wake-up
+        except (BlockingIOError, OSError):
+            pass
+
+
+def worker_main(settings_json: str, wake, parent_pid: int) -> None:
+    _die_with_parent()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C goes to the server, which stops us
+    settings = Settings.model_validate_json(settings_json)
+    logging.basicConfig(level=settings.log_level.upper(), format="%(asctime)s worker %(process)d %(levelname)s %(message)s")
+    engine = make_engine(settings.resolved_database_url)
+    ctx = TaskContext(settings, make_sessionmaker(engine), ImageStore(settings.images_dir))
+    kinds = available_kinds(settings)
+    pid = os.getpid()
+    wake_fd = wake.fileno()
+    os.set_blocking(wake_fd, False)
+    while os.getppid() == parent_pid:
+        claimed = lifecycle.claim_next(ctx.sessions, pid, list(kinds))
+        if claimed is None:
+            _wait_for_wake(wake_fd, settings.worker_poll_s)
+            continue
+        log.info("job %s (%s) attempt %d started", claimed.id, claimed.kind, claimed.attempt)
+        status = execute(ctx, claimed, kinds)
+        log.info("job %s (%s) %s", claimed.id, claimed.kind, status)
+    engine.dispose()

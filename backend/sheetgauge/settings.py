@@ -1,0 +1,78 @@
+"""All service settings, read from the environment with the prefix ``SHEETGAUGE_``.
+
+Every knob of the service lives here and nowhere else; the core never reads settings.
+Example: ``SHEETGAUGE_PORT=8080 SHEETGAUGE_DATA_DIR=/var/lib/sheetgauge make run``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+ROLES = ("operator", "qa", "mes", "admin")
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="SHEETGAUGE_", extra="ignore")
+
+    # --- HTTP server -------------------------------------------------------------
+    host: str = "127.0.0.1"
+    port: int = Field(8000, ge=0, le=65535)
+    log_level: str = "info"
+
+    # --- storage -------------------------------------------------------------------
+    data_dir: Path = Path("./data")
+    database_url: str | None = Field(
+        None,
+        description="SQLAlchemy URL; default: SQLite file sheetgauge.db in data_dir (WAL mode). "
+        "PostgreSQL: postgresql+psycopg://user:pass@host:5432/dbname",
+    )
+
+    # --- auth -------------------------------------------------------------------------
+    admin_key: str | None = Field(
+        None, description="If set, this string is accepted as an admin API key."
+    )
+
+    # --- input limits -------------------------------------------------------------------
+    max_upload_bytes: int = Field(200 * 1024 * 1024, gt=0, description="Per request body.")
+    max_pixels: int = Field(50_000_000, gt=0, description="Per image, read from its header.")
+
+    # --- jobs ----------------------------------------------------------------------------
+    workers: int = Field(2, ge=0, description="Worker processes; 0 runs jobs in a thread (tests).")
+    job_timeout_s: float = Field(600.0, gt=0)
+    job_max_attempts: int = Field(3, ge=1, description="Runs of a job interrupted by a crash.")
+    sync_wait_s: float = Field(
+        2.0, ge=0, description="POST waits this long for a job before answering 202."
+    )
+    worker_poll_s: float = Field(1.0, gt=0)
+    enable_test_jobs: bool = Field(False, description="Allow the internal '_sleep' job kind (tests).")
+
+    # --- devices (read by sheetgauge.devices) ----------------------------------------------
+    camera_backend: str = "sim"
+    camera_device: str | None = None
+    laser_backend: str = "sim"
+    laser_port: str | None = None
+    laser_baudrate: int = 115200
+
+    @field_validator("admin_key")
+    @classmethod
+    def _admin_key_long_enough(cls, value: str | None) -> str | None:
+        if value is not None and value != "" and len(value) < 16:
+            raise ValueError("SHEETGAUGE_ADMIN_KEY must be at least 16 characters")
+        return value or None
+
+    @property
+    def resolved_database_url(self) -> str:
+        if self.database_url:
+            return self.database_url
+        return f"sqlite:///{(self.data_dir / 'sheetgauge.db').resolve()}"
+
+    @property
+    def images_dir(self) -> Path:
+        return self.data_dir / "images"
+
+    def ensure_dirs(self) -> None:
+        self.data_dir.mkdir(parents=True, exist_ok=True)
+        self.images_dir.mkdir(parents=True, exist_ok=True)
