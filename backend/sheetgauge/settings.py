@@ -49,12 +49,31 @@ class Settings(BaseSettings):
     worker_poll_s: float = Field(1.0, gt=0)
     enable_test_jobs: bool = Field(False, description="Allow the internal '_sleep' job kind (tests).")
 
-    # --- devices (read by sheetgauge.devices) ----------------------------------------------
-    camera_backend: str = "sim"
-    camera_device: str | None = None
-    laser_backend: str = "sim"
+    # --- devices (read by sheetgauge.devices; see devices/config.py for each) --------------
+    station_name: str = "station-1"
+    camera_backend: str = "sim"  # sim | opencv | folder | genicam
+    camera_device: str | None = None  # opencv: index or /dev/videoN; genicam: serial number
+    camera_width: int | None = None
+    camera_height: int | None = None
+    camera_exposure: float | None = None
+    camera_gain: float | None = None
+    camera_flush_frames: int = Field(2, ge=0)
+    camera_timeout_s: float = Field(5.0, gt=0)
+    camera_folder: Path | None = None
+    camera_folder_mode: str = "new"  # new | cycle
+    genicam_cti: Path | None = None
+    laser_backend: str = "sim"  # sim | serial | none
     laser_port: str | None = None
     laser_baudrate: int = 115200
+    laser_timeout_s: float = Field(1.0, gt=0)
+    laser_ttl_s: float = Field(10.0, gt=0, le=60)
+    thickness_source: str = "laser"  # laser | displacement | none
+    displacement_backend: str = "none"  # sim | serial | none
+    displacement_port: str | None = None
+    displacement_baudrate: int = 115200
+    displacement_timeout_s: float = Field(1.0, gt=0)
+    displacement_reference_mm: float | None = None
+    sim_scene: str | None = Field(None, description="JSON overrides of the simulated scene")
 
     @field_validator("admin_key")
     @classmethod
