@@ -1,0 +1,70 @@
+"""Helpers for the service tests (tests/api, tests/store, tests/jobs)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+ROLES = ("operator", "qa", "mes", "admin")
+ADMIN_KEY = "test-admin-key-0123456789abcdef"
+
+
+def encode(img: np.ndarray, ext: str, params: list[int] | None = None) -> bytes:
+    import cv2
+
+    ok, buf = cv2.imencode(ext, img, params or [])
+    assert ok, ext
+    return buf.tobytes()
+
+
+def backlit_part(width: int = 160, height: int = 120, *, dtype=np.uint8, seed: int = 0) -> np.ndarray:
+    """A small backlit scene: bright ground, a dark rectangle with a round hole."""
+    hi = 230 if dtype == np.uint8 else 60000
+    lo = 20 if dtype == np.uint8 else 3000
+    yy, xx = np.mgrid[0:height, 0:width]
+    img = np.full((height, width), hi, dtype=np.float64)
+    part = (np.abs(xx - width / 2) < width * 0.3) & (np.abs(yy - height / 2) < height * 0.3)
+    hole = (xx - width / 2) ** 2 + (yy - height / 2) ** 2 < (min(width, height) * 0.1) ** 2
+    img[part & ~hole] = lo
+    rng = np.random.default_rng(seed)
+    img += rng.normal(0, 1.0 if dtype == np.uint8 else 200.0, img.shape)
+    return np.clip(img, 0, np.iinfo(dtype).max).astype(dtype)
+
+
+def png(width=160, height=120, seed=0, dtype=np.uint8) -> bytes:
+    return encode(backlit_part(width, height, dtype=dtype, seed=seed), ".png")
+
+
+def auth(key: str) -> dict[str, str]:
+    return {"Authorization": f"Bearer {key}"}
+
+
+def make_role_keys(client, admin_headers) -> dict[str, str]:
+    keys = {}
+    for role in ROLES:
+        r = client.post("/api/v1/keys", json={"name": f"test-{role}", "role": role}, headers=admin_headers)
+        assert r.status_code == 201, r.text
+        keys[role] = r.json()["key"]
+    return keys
+
+
+def wait_status(client, path: str, *, headers=None, timeout_s: float = 60, statuses=("done", "failed")) -> dict:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        r = client.get(path, headers=headers)
+        assert r.status_code == 200, r.text
+        body = r.json()
+        if body["status"] in statuses:
+            return body
+        if time.monotonic() > deadline:
+            raise AssertionError(f"{path} still {body['status']} after {timeout_s} s: {body}")
+        time.sleep(0.05)
+
+
+def error_code(response) -> str:
+    body = response.json()
+    assert set(body) == {"error"}, body
+    assert set(body["error"]) == {"code", "message"}, body
+    assert body["error"]["message"], body
+    return body["error"]["code"]
