@@ -58,8 +58,9 @@ class Camera:
     name = "camera"
     backend = "?"
 
-    def __init__(self, *, timeout_s: float = 5.0):
+    def __init__(self, *, timeout_s: float = 5.0, exposure: float | None = None, gain: float | None = None):
         self.timeout_s = float(timeout_s)
+        self._wanted = (exposure, gain)  # applied after every (re)open
         self.last_error: DeviceError | None = None
         self.last_ok_at: float | None = None
         self.is_open = False
@@ -101,13 +102,17 @@ class Camera:
         return value
 
     # -- the interface ------------------------------------------------------------
+    def _open_and_apply(self) -> None:
+        self._bounded(self._open, "open")
+        self.is_open = True
+        self._stuck = False
+        if any(v is not None for v in self._wanted):
+            self.info["settings"] = self._bounded(lambda: self._configure(*self._wanted), "configure")
+
     def open(self) -> None:
         with self._lock:
-            if self.is_open:
-                return
-            self._bounded(self._open, "open")
-            self.is_open = True
-            self._stuck = False
+            if not self.is_open:
+                self._open_and_apply()
 
     def close(self) -> None:
         with self._lock:
@@ -124,6 +129,7 @@ class Camera:
         ``None``."""
         self.open()
         with self._lock:
+            self._wanted = (exposure, gain)
             applied = self._bounded(lambda: self._configure(exposure, gain), "configure")
         self.info["settings"] = applied
         return applied
@@ -135,8 +141,7 @@ class Camera:
                               "busy", 503)
         try:
             if not self.is_open:
-                self._bounded(self._open, "open")
-                self.is_open = True
+                self._open_and_apply()
             frame = self._bounded(self._grab, "grab")
             try:
                 frame = to_grey(frame)

@@ -102,17 +102,18 @@ def _camera(cfg: DeviceConfig, sim_laser) -> tuple[Camera, list]:
 
         scene = SimScene.from_dict(cfg.scene_overrides())
         return SimCamera(scene, laser=sim_laser, timeout_s=max(cfg.camera_timeout_s, 30.0)), []
+    knobs = {"exposure": cfg.camera_exposure, "gain": cfg.camera_gain, "timeout_s": cfg.camera_timeout_s}
     if b == "opencv":
         return OpenCVCamera(cfg.camera_device if cfg.camera_device not in (None, "") else 0,
                             width=cfg.camera_width, height=cfg.camera_height,
-                            flush_frames=cfg.camera_flush_frames, timeout_s=cfg.camera_timeout_s), []
+                            flush_frames=cfg.camera_flush_frames, **knobs), []
     if b == "folder":
         if not cfg.camera_folder:
             raise ValueError("SHEETGAUGE_CAMERA_BACKEND=folder needs SHEETGAUGE_CAMERA_FOLDER")
         return FolderCamera(cfg.camera_folder, mode=cfg.camera_folder_mode, max_pixels=cfg.max_pixels,
                             timeout_s=cfg.camera_timeout_s), []
     if b == "genicam":
-        return GenICamCamera(cfg.genicam_cti, device=cfg.camera_device or None, timeout_s=cfg.camera_timeout_s), []
+        return GenICamCamera(cfg.genicam_cti, device=cfg.camera_device or None, **knobs), []
     raise ValueError(f"SHEETGAUGE_CAMERA_BACKEND must be one of {CAMERA_BACKENDS}, got {b!r}")
 
 

@@ -14,4 +14,5 @@ ROUTERS = [
     "measurements",
     "parts",
     "audit",
+    "devices",
 ]

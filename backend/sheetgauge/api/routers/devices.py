@@ -1,0 +1,421 @@
+"""Devices and captures: the station's camera, laser and displacement sensor.
+
+* ``GET /devices``: each device's state and last error;
+* ``POST /captures``: one button press -> backlit frame (laser off) + spot frame (laser
+  on) -> thickness from the spot -> a measurement job with both images stored;
+* the laser calibration of the station (``/devices/laser/calibration``);
+* the simulated station's scene and faults (``/devices/sim/...``, sim backends only).
+
+Device failures answer with the device error's status and code (``laser_no_answer`` 504,
+``camera_unavailable`` 503, ``device_busy`` 409, ...; see ``sheetgauge.devices.errors``)
+and a message naming the device, what it was asked and what happened. Nothing is stored
+before the capture is complete, so a failed capture leaves no half-made record, and a
+measurement that was accepted is a job like any other.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Annotated, Any
+
+from fastapi import Body, Depends, Query, Request
+from fastapi.encoders import jsonable_encoder
+from fastapi.responses import JSONResponse, Response
+from pydantic import BaseModel, ConfigDict, Field
+from sqlalchemy.orm import Session
+from starlette.concurrency import run_in_threadpool
+
+from sheetgauge.api.auth import Principal, require_roles
+from sheetgauge.api.deps import AppState, DbSession, State
+from sheetgauge.api.errors import ApiError
+from sheetgauge.api.routers._common import make_router
+from sheetgauge.api.schemas import Measurement as MeasurementSchema
+from sheetgauge.api.services import (
+    IngestedImage,
+    active_calibration,
+    clean_text,
+    encode_grey_png,
+    ensure_image_row,
+    ingest_image,
+    job_attempts,
+    measurement_dict,
+    part_thickness,
+    wait_for_record,
+)
+from sheetgauge.devices.config import DeviceConfig, build_station
+from sheetgauge.devices.errors import DeviceError
+from sheetgauge.devices.station import Station
+from sheetgauge.jobs import lifecycle
+from sheetgauge.store import audit
+from sheetgauge.store.models import Calibration, Measurement, Part
+
+router = make_router("devices")
+AnyRole = Annotated[Principal, Depends(require_roles("operator", "qa", "mes", "admin"))]
+Capturer = Annotated[Principal, Depends(require_roles("operator", "admin"))]
+Admin = Annotated[Principal, Depends(require_roles("admin"))]
+
+_DEVICE_RESPONSES = {
+    409: {"description": "device_busy: another capture is running on this station"},
+    502: {"description": "a device answered something wrong (laser_bad_reply, camera_error, ...)"},
+    503: {"description": "a device is not there (laser_port_missing, camera_unavailable, ...)"},
+    504: {"description": "a device did not answer in time (laser_no_answer, camera_timeout, ...)"},
+}
+
+# --- the station of this app ------------------------------------------------------------
+_build_lock = threading.Lock()
+
+
+def get_station(request: Request) -> Station:
+    """The app's station, built from the settings on first use (simulators started)."""
+    app_state = request.app.state
+    station = getattr(app_state, "sheetgauge_station", None)
+    if station is not None:
+        return station
+    with _build_lock:
+        station = getattr(app_state, "sheetgauge_station", None)
+        if station is None:
+            settings = app_state.sheetgauge.settings
+            try:
+                station = build_station(DeviceConfig.from_settings(settings))
+            except (ValueError, OSError) as exc:
+                raise ApiError(503, "device_not_configured", f"the station's devices cannot be set up: {exc}") from exc
+            app_state.sheetgauge_station = station
+    return station
+
+
+def close_station(app) -> None:
+    """Stop the app's station (simulators included); for shutdown and tests."""
+    station = getattr(app.state, "sheetgauge_station", None)
+    if station is not None:
+        app.state.sheetgauge_station = None
+        station.close()
+
+
+StationDep = Annotated[Station, Depends(get_station)]
+
+
+def _laser_store(state: AppState, station: Station):
+    from sheetgauge.devices.laser_calibration import LaserCalibrationStore
+
+    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in station.name)[:64] or "station"
+    return LaserCalibrationStore(state.settings.data_dir / "devices" / safe / "laser")
+
+
+def _device_error(exc: DeviceError) -> ApiError:
+    return ApiError(exc.http_status, exc.code, str(exc))
+
+
+async def _run(fn, *args, **kw):
+    try:
+        return await run_in_threadpool(fn, *args, **kw)
+    except DeviceError as exc:
+        raise _device_error(exc) from None
+
+
+# --- GET /devices ----------------------------------------------------------------------
+@router.get("/devices", summary="The station's devices: state and last error of each")
+async def get_devices(
+    request: Request,
+    state: State,
+    principal: AnyRole,
+    probe: Annotated[bool, Query(description="ask the serial devices for their status first (bounded)")] = True,
+) -> dict[str, Any]:
+    station = get_station(request)
+    if probe and not station.busy:
+        await run_in_threadpool(station.probe)
+    store = _laser_store(state, station)
+    active = store.active()
+    return {
+        "station": station.summary(),
+        "devices": station.devices(),
+        "laser_calibration": _laser_summary(active),
+    }
+
+
+def _laser_summary(rec: dict | None) -> dict | None:
+    if rec is None:
+        return None
+    keys = ("id", "created_at", "created_by", "residual_mm", "line_rms_px", "heights_mm")
+    return {k: rec.get(k) for k in keys}
+
+
+# --- POST /captures --------------------------------------------------------------------
+class CaptureIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    part_id: str | None = Field(None, max_length=64)
+    serial_number: str | None = Field(None, max_length=200)
+    calibration_id: str | None = Field(None, max_length=64, description="an id, absent for the active one, 'none' for pixels")
+    thickness_mm: float | None = Field(None, ge=0, le=1000, description="given thickness: no laser spot then")
+
+
+class CaptureOut(MeasurementSchema):
+    capture: dict[str, Any] = Field(description="what the station did: thickness source, laser spot, timings, warnings")
+
+
+def _resolve(session: Session, calibration_id: str | None, part_id: str | None) -> tuple[Calibration | None, Part | None]:
+    """The calibration and part a measurement would use (same rules as POST /measurements)."""
+    if calibration_id == "none":
+        cal = None
+    elif calibration_id is None:
+        cal = active_calibration(session)
+        if cal is None:
+            raise ApiError(409, "no_calibration",
+                           "no active calibration: create and activate one, or capture with calibration_id 'none' "
+                           "to measure in pixels")
+    else:
+        cal = session.get(Calibration, calibration_id)
+        if cal is None:
+            raise ApiError(404, "calibration_not_found", f"no calibration with id {calibration_id!r}")
+        if cal.status != "done":
+            raise ApiError(409, "calibration_not_ready", f"calibration {cal.id} is {cal.status}, not done")
+    part = None
+    if part_id is not None:
+        part = session.get(Part, part_id)
+        if part is None or part.deleted_at is not None:
+            raise ApiError(404, "part_not_found", f"no part with id {part_id!r}")
+    return cal, part
+
+
+def _store_measurement(state: AppState, session: Session, principal: Principal, backlit: IngestedImage,
+                       spot: IngestedImage | None, *, calibration_id: str | None, part_id: str | None,
+                       thickness_mm: float | None, thickness_source: str, serial_number: str | None,
+                       station: str, capture: dict) -> Measurement:
+    """The measurement record and its job, in one transaction.
+
+    Mirrors ``api.services.create_measurement`` (which labels every thickness passed in
+    as ``given``); a captured thickness is labelled ``laser`` here.
+    """
+    cal, part = _resolve(session, calibration_id, part_id)
+    ensure_image_row(session, backlit)
+    if spot is not None:
+        ensure_image_row(session, spot)
+    h = backlit.decoded.header
+    m = Measurement(
+        image_sha256=backlit.sha256,
+        laser_image_sha256=spot.sha256 if spot else None,
+        image_width=h.width,
+        image_height=h.height,
+        calibration_id=cal.id if cal else None,
+        units="mm" if cal else "px",
+        part_id=part.id if part else None,
+        part_version=part.version if part else None,
+        part_program=part.program if part else None,
+        thickness_mm=thickness_mm,
+        thickness_source=thickness_source,
+        serial_number=serial_number,
+        station=station,
+        created_by=principal.name,
+        status="queued",
+    )
+    session.add(m)
+    session.flush()
+    lifecycle.submit(session, "measurement", m.id, {}, state.settings.job_max_attempts)
+    audit.record(
+        session,
+        actor=principal.name,
+        actor_role=principal.role,
+        action="measurement.capture",
+        object_type="measurement",
+        object_id=m.id,
+        details={"station": station, "part_id": m.part_id, "calibration_id": m.calibration_id,
+                 "serial_number": serial_number, "thickness_source": thickness_source,
+                 "thickness_mm": thickness_mm, "laser_calibration_id": capture.get("laser_calibration_id")},
+    )
+    session.commit()
+    state.notify_jobs()
+    return m
+
+
+@router.post(
+    "/captures",
+    status_code=202,
+    response_model=CaptureOut,
+    responses={201: {"model": CaptureOut, "description": "Finished while the request waited"}, **_DEVICE_RESPONSES},
+    summary="Capture a part at the station and measure it (a measurement job)",
+)
+async def post_capture(
+    request: Request,
+    state: State,
+    session: DbSession,
+    principal: Capturer,
+    body: Annotated[CaptureIn | None, Body()] = None,
+) -> Response:
+    body = body or CaptureIn()
+    serial = clean_text(body.serial_number, "serial_number")
+    station = get_station(request)
+    # everything that can be refused without touching a device is refused first
+    cal, part = _resolve(session, body.calibration_id, body.part_id)
+    part_t = part_thickness(part.program) if part is not None else None
+    session.rollback()  # no transaction open while the devices work
+    if body.thickness_mm is not None:
+        source, thickness = "given", float(body.thickness_mm)
+    elif part_t is not None:
+        source, thickness = "part", part_t
+    elif station.thickness_source == "laser":
+        source, thickness = "laser", None
+    elif station.thickness_source == "displacement":
+        source, thickness = "displacement", None
+    else:
+        source, thickness = "none", None
+
+    laser_rec = None
+    if source == "laser":
+        laser_rec = _laser_store(state, station).active()
+        if laser_rec is None:
+            raise ApiError(409, "laser_not_calibrated",
+                           "the laser has no calibration, so the thickness cannot be measured: calibrate it "
+                           "(POST /api/v1/devices/laser/calibration/points at two or more gauge heights, then "
+                           "POST /api/v1/devices/laser/calibration), or send thickness_mm")
+
+    frames = await _run(station.capture, thickness_source="laser" if source == "laser" else
+                        ("displacement" if source == "displacement" else "none"))
+    capture: dict[str, Any] = {"station": station.name, "thickness_source": source,
+                               "warnings": list(frames.warnings), "timings_ms": dict(frames.timings_ms)}
+    if source == "laser":
+        from sheetgauge.devices.laser_calibration import thickness_from_spot
+
+        try:
+            st = await run_in_threadpool(thickness_from_spot, frames.spot, frames.backlit, laser_rec)
+        except ValueError as exc:
+            raise ApiError(422, "laser_spot_not_found", f"laser: thickness from the spot frame: {exc}") from None
+        thickness = st.thickness_mm
+        capture.update(st.to_dict())
+    elif source == "displacement":
+        thickness = frames.displacement_thickness_mm
+        capture.update(thickness_mm=thickness, displacement_distance_mm=frames.displacement_distance_mm)
+    record_source = {"displacement": "laser"}.get(source, source)  # api-v1 knows given/part/laser/none
+
+    backlit_img = await ingest_image(state, await run_in_threadpool(encode_grey_png, frames.backlit), "backlit frame")
+    spot_img = None
+    if frames.spot is not None:
+        spot_img = await ingest_image(state, await run_in_threadpool(encode_grey_png, frames.spot), "spot frame")
+    capture["backlit_sha256"] = backlit_img.sha256
+    capture["spot_sha256"] = spot_img.sha256 if spot_img else None
+    m = _store_measurement(state, session, principal, backlit_img, spot_img,
+                           calibration_id=body.calibration_id, part_id=body.part_id, thickness_mm=thickness,
+                           thickness_source=record_source, serial_number=serial, station=station.name,
+                           capture=capture)
+    session.close()
+    rec = await wait_for_record(state, Measurement, m.id, state.settings.sync_wait_s)
+    with state.sessions() as s:
+        rec = s.get(Measurement, rec.id)
+        out = measurement_dict(rec, job_attempts(s, rec.id))
+    out["capture"] = capture
+    status = 201 if rec.status in ("done", "failed") else 202
+    return JSONResponse(jsonable_encoder(out), status_code=status, headers={"Location": f"/api/v1/measurements/{rec.id}"})
+
+
+# --- the laser calibration ------------------------------------------------------------------
+class LaserPointIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    height_mm: float = Field(ge=0, le=500, description="height of the gauge block under the laser (0: the bare plane)")
+
+
+@router.get("/devices/laser/calibration", summary="The station's active laser calibration and pending points")
+def get_laser_calibration(request: Request, state: State, principal: AnyRole) -> dict[str, Any]:
+    store = _laser_store(state, get_station(request))
+    return {"active": store.active(), "pending_points": store.pending()}
+
+
+@router.post("/devices/laser/calibration/points", status_code=201, responses=_DEVICE_RESPONSES,
+             summary="Capture the laser spot on a gauge block of known height (one calibration point)")
+async def post_laser_point(request: Request, state: State, principal: Admin, body: LaserPointIn) -> dict[str, Any]:
+    station = get_station(request)
+    if station.laser is None:
+        raise ApiError(409, "device_not_configured", "this station has no laser")
+    frames = await _run(station.capture, thickness_source="laser")
+    from sheetgauge.core.thickness import locate_laser_spot
+
+    try:
+        spot = await run_in_threadpool(locate_laser_spot, frames.spot)
+    except ValueError as exc:
+        raise ApiError(422, "laser_spot_not_found", f"laser: locate the spot on the gauge: {exc}") from None
+    store = _laser_store(state, station)
+    pts = store.add_point(body.height_mm, spot, by=principal.name)
+    return {"point": pts[-1], "pending_points": pts, "warnings": list(frames.warnings)}
+
+
+@router.delete("/devices/laser/calibration/points", status_code=204, summary="Discard the pending calibration points")
+def delete_laser_points(request: Request, state: State, principal: Admin) -> Response:
+    _laser_store(state, get_station(request)).clear_points()
+    return Response(status_code=204)
+
+
+@router.post("/devices/laser/calibration", status_code=201,
+             summary="Fit the laser calibration from the pending points and make it active")
+def post_laser_calibration(request: Request, state: State, session: DbSession, principal: Admin) -> dict[str, Any]:
+    from sheetgauge.core.thickness import LaserCalibrationError
+
+    station = get_station(request)
+    store = _laser_store(state, station)
+    try:
+        rec = store.fit_pending(created_by=principal.name, station=station.name)
+    except (LaserCalibrationError, ValueError) as exc:
+        raise ApiError(422, "laser_calibration_invalid",
+                       f"{exc} ({len(store.pending())} point(s) pending; capture points at two or more heights)") from None
+    audit.record(session, actor=principal.name, actor_role=principal.role, action="laser_calibration.create",
+                 object_type="laser_calibration", object_id=rec["id"],
+                 details={"station": station.name, "heights_mm": rec["heights_mm"], "residual_mm": rec["residual_mm"]})
+    session.commit()
+    return rec
+
+
+# --- the simulated station ------------------------------------------------------------------
+def _sim_camera(station: Station):
+    from sheetgauge.devices.sim_camera import SimCamera
+
+    if not isinstance(station.camera, SimCamera):
+        raise ApiError(409, "not_simulated", "the station's camera is not the simulator (SHEETGAUGE_CAMERA_BACKEND=sim)")
+    return station.camera
+
+
+@router.get("/devices/sim/scene", summary="The simulated scene (sim camera only)")
+def get_sim_scene(request: Request, principal: AnyRole) -> dict[str, Any]:
+    return _sim_camera(get_station(request)).scene.to_dict()
+
+
+@router.put("/devices/sim/scene", summary="Change the simulated scene: part, thickness, pose, noise (sim camera only)")
+def put_sim_scene(request: Request, session: DbSession, principal: Admin,
+                  body: Annotated[dict[str, Any], Body(description="fields of the scene to change")]) -> dict[str, Any]:
+    station = get_station(request)
+    cam = _sim_camera(station)
+    from sheetgauge.devices.sim_camera import SimScene
+
+    try:
+        scene = SimScene.from_dict({**cam.scene.to_dict(), **body})
+    except (ValueError, TypeError, KeyError) as exc:
+        raise ApiError(422, "invalid_scene", f"invalid simulated scene: {exc}") from None
+    cam.set_scene(scene)
+    for sim in station.simulators:  # the simulated displacement sensor sees the same part
+        if hasattr(sim, "height_mm"):
+            sim.height_mm = scene.thickness_mm
+    audit.record(session, actor=principal.name, actor_role=principal.role, action="sim_scene.update",
+                 object_type="station", object_id=station.name, details=body)
+    session.commit()
+    return scene.to_dict()
+
+
+class SimFaultIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    device: str = Field("laser", pattern="^(laser|displacement)$")
+    fault: str | None = Field(None, pattern="^(none|no_answer|garbage|slow)$")
+    slow_s: float | None = Field(None, ge=0, le=30)
+    plugged: bool | None = None
+
+
+@router.put("/devices/sim/faults", summary="Make a simulated serial device misbehave (sim backends only)")
+def put_sim_faults(request: Request, principal: Admin, body: SimFaultIn) -> dict[str, Any]:
+    station = get_station(request)
+    sims = [s for s in station.simulators if getattr(s, "name", None) == body.device]
+    if not sims:
+        raise ApiError(409, "not_simulated", f"the station's {body.device} is not simulated")
+    sim = sims[0]
+    if body.fault is not None:
+        sim.fault = body.fault
+    if body.slow_s is not None:
+        sim.slow_s = body.slow_s
+    if body.plugged is True:
+        sim.replug()
+    elif body.plugged is False:
+        sim.unplug()
+    return {"device": body.device, "fault": sim.fault, "slow_s": sim.slow_s, "plugged": sim.plugged}
