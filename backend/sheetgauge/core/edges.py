@@ -81,7 +81,7 @@ __all__ = [
 REFINERS = ("erf", "cubic", "gaussian", "moments", "spline")
 DEFAULT_REFINER = "erf"
 
-_SQRT2PI = np.sqrt(2.0 * np.pi)
+_SQRT2PI = float(np.sqrt(2.0 * np.pi))
 
 
 class EdgeError(ValueError):
@@ -239,7 +239,7 @@ def _gather_patches(imgf: np.ndarray, pix: np.ndarray, half: int) -> np.ndarray:
     w = imgf.shape[1]
     o = np.arange(-half, half + 1)
     idx = (pix[:, 1, None, None] + o[None, :, None]) * w + (pix[:, 0, None, None] + o[None, None, :])
-    return imgf.ravel()[idx]
+    return imgf.ravel()[idx].astype(np.float64)
 
 
 def _gradients(imgf: np.ndarray, pix: np.ndarray):
@@ -264,7 +264,7 @@ def sample_profiles(image: np.ndarray, xy: np.ndarray, normals: np.ndarray,
     Exact float64 bilinear weights (``cv2.remap`` quantises positions to 1/32 px).
     Points whose profile leaves the image read the clamped border.
     """
-    imgf = np.asarray(image, dtype=np.float64) if image.dtype != np.float64 else image
+    imgf = np.ascontiguousarray(image)
     h, w = imgf.shape
     X = xy[:, 0, None] + offsets[None, :] * normals[:, 0, None]
     Y = xy[:, 1, None] + offsets[None, :] * normals[:, 1, None]
@@ -276,10 +276,10 @@ def sample_profiles(image: np.ndarray, xy: np.ndarray, normals: np.ndarray,
     fy = Y - y0
     flat = imgf.ravel()
     i00 = y0 * w + x0
-    v00 = flat[i00]
-    v01 = flat[i00 + 1]
-    v10 = flat[i00 + w]
-    v11 = flat[i00 + w + 1]
+    v00 = flat[i00].astype(np.float64)
+    v01 = flat[i00 + 1].astype(np.float64)
+    v10 = flat[i00 + w].astype(np.float64)
+    v11 = flat[i00 + w + 1].astype(np.float64)
     top = v00 + fx * (v01 - v00)
     bot = v10 + fx * (v11 - v10)
     return top + fy * (bot - top)
@@ -313,28 +313,36 @@ def _solve_batched(JtJ: np.ndarray, Jtr: np.ndarray) -> np.ndarray:
         return out
 
 
-def _refine_moments(P: np.ndarray, u: np.ndarray) -> _Fit:
-    """Tabatabai–Mitchell moment-preserving step on the K samples."""
-    K = P.shape[1]
-    m1 = P.mean(axis=1)
-    m2 = (P**2).mean(axis=1)
-    m3 = (P**3).mean(axis=1)
-    var = np.maximum(m2 - m1**2, 1e-300)
-    sd = np.sqrt(var)
-    skew = (m3 + 2.0 * m1**3 - 3.0 * m1 * m2) / sd**3
-    p1 = 0.5 * (1.0 + skew * np.sqrt(1.0 / (4.0 + skew**2)))
-    p2 = 1.0 - p1
-    with np.errstate(divide="ignore", invalid="ignore"):
+def _moment_step(PT: np.ndarray, u: np.ndarray):
+    """Tabatabai–Mitchell on (K, N) profiles: (t, h1, h2, ok)."""
+    K = PT.shape[0]
+    m1 = PT.mean(axis=0)
+    P2 = PT * PT
+    m2 = P2.mean(axis=0)
+    m3 = (P2 * PT).mean(axis=0)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        var = np.maximum(m2 - m1 * m1, 1e-30)
+        sd = np.sqrt(var)
+        skew = (m3 + 2.0 * m1**3 - 3.0 * m1 * m2) / (sd * var)
+        p1 = 0.5 * (1.0 + skew * np.sqrt(1.0 / (4.0 + skew * skew)))
+        p2 = 1.0 - p1
         h1 = m1 - sd * np.sqrt(p2 / p1)
         h2 = m1 + sd * np.sqrt(p1 / p2)
     step = u[1] - u[0]
-    t = u[0] - 0.5 * step + K * step * p1  # the dark run (first samples) covers p1*K
+    t = u[0] - 0.5 * step + K * step * p1  # the dark run (first samples) covers p1 K
+    ok = np.isfinite(t) & (h2 > h1)
+    return t, h1, h2, ok
+
+
+def _refine_moments(P: np.ndarray, u: np.ndarray) -> _Fit:
+    """Tabatabai–Mitchell moment-preserving step on the K samples: the first three
+    sample moments ``m_i = p1 h1^i + p2 h2^i`` give the levels ``h1 < h2`` and the dark
+    fraction ``p1``; the edge is where the dark run ends, ``u_0 - h/2 + K h p1``."""
+    PT = np.ascontiguousarray(P.T)
+    t, h1, h2, ok = _moment_step(PT, u)
     contrast = h2 - h1
-    # residual: RMS distance of the samples to the fitted step
     model = np.where(u[None, :] < t[:, None], h1[:, None], h2[:, None])
     res = np.sqrt(np.mean((P - model) ** 2, axis=1))
-    ok = np.isfinite(t) & (contrast > 0)
-    # blur: the step has none; estimate from the central slope like the cubic does
     sig = _sigma_from_slope(P, u, t, contrast)
     return _Fit(t, contrast, sig, res, ok)
 
@@ -443,8 +451,101 @@ def _refine_gaussian(P: np.ndarray, u: np.ndarray, iters: int = 6) -> _Fit:
     return _Fit(mu, k, s, res, ok)
 
 
-def _refine_erf(P: np.ndarray, u: np.ndarray, iters: int = 6, step: np.ndarray | None = None,
+def _solve_spd(M: list[list[np.ndarray]], b: list[np.ndarray]) -> list[np.ndarray]:
+    """Solve N symmetric positive (semi-)definite p x p systems at once by Cholesky.
+
+    ``M[i][j]`` (i >= j used) and ``b[i]`` are (N,) arrays; a loop over the p^2
+    entries, vectorised over the N systems (far cheaper than a batched LAPACK call for
+    p = 4).  A relative ridge of 1e-10 keeps degenerate systems finite.
+    """
+    p = len(b)
+    scale = np.maximum(np.max([np.abs(M[i][i]) for i in range(p)], axis=0), 1e-30)
+    L = [[None] * p for _ in range(p)]
+    for i in range(p):
+        for j in range(i + 1):
+            acc = M[i][j] + (1e-10 * scale if i == j else 0.0)
+            for k in range(j):
+                acc = acc - L[i][k] * L[j][k]
+            if i == j:
+                L[i][i] = np.sqrt(np.maximum(acc, 1e-30 * scale))
+            else:
+                L[i][j] = acc / L[j][j]
+    y = [None] * p
+    for i in range(p):
+        acc = b[i]
+        for k in range(i):
+            acc = acc - L[i][k] * y[k]
+        y[i] = acc / L[i][i]
+    x = [None] * p
+    for i in reversed(range(p)):
+        acc = y[i]
+        for k in range(i + 1, p):
+            acc = acc - L[k][i] * x[k]
+        x[i] = acc / L[i][i]
+    return x
+
+
+# Abramowitz & Stegun 7.1.26: erf(x) = 1 - t (a1 + t (a2 + ... + t a5)) exp(-x^2),
+# t = 1 / (1 + p x), |error| < 1.5e-7 (3e-5 grey on a 200-grey step: nothing).  It
+# reuses exp(-z^2 / 2), which the Jacobian needs anyway, and costs a tenth of ndtr.
+_AS_P = float(0.3275911 / np.sqrt(2.0))
+_AS_A = (0.254829592, -0.284496736, 1.421413741, -1.453152027, 1.061405429)
+
+
+def _fast_ndtr(z: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """Phi(z) given g = exp(-z^2 / 2) (any float dtype, |error| < 1e-7)."""
+    t = np.abs(z)
+    t *= _AS_P
+    t += 1.0
+    np.reciprocal(t, out=t)
+    a1, a2, a3, a4, a5 = _AS_A
+    q = t * a5
+    q += a4
+    q *= t
+    q += a3
+    q *= t
+    q += a2
+    q *= t
+    q += a1
+    q *= t
+    q *= g
+    q *= -0.5
+    q += 0.5  # = Phi(|z|) - 1/2
+    np.copysign(q, z, out=q)
+    q += 0.5
+    return q
+
+
+_KAPPA_STRAIGHT = 0.02  # 1/px: below this (R > 50 px) the edge is fitted as straight
+
+
+def _refine_erf(P: np.ndarray, u: np.ndarray, iters: int = 3, step: np.ndarray | None = None,
                 kappa: np.ndarray | None = None) -> _Fit:
+    """Erf fit (:func:`_fit_erf`), with the curved-edge geometry only where it matters
+    (``|kappa| > 0.02``/px, radius < 50 px: the straight model is within 3e-4 px
+    beyond that and twice as cheap)."""
+    if kappa is None:
+        return _fit_erf(P, u, iters, step, None)
+    N = P.shape[0]
+    c = np.ones(N) if step is None else np.asarray(step, np.float64)
+    curved = np.abs(np.nan_to_num(kappa)) > _KAPPA_STRAIGHT
+    if not curved.any():
+        return _fit_erf(P, u, iters, c, None)
+    if curved.all():
+        return _fit_erf(P, u, iters, c, kappa)
+    a = _fit_erf(P[~curved], u, iters, c[~curved], None)
+    b = _fit_erf(P[curved], u, iters, c[curved], kappa[curved])
+    out = {}
+    for name in ("t", "contrast", "sigma", "residual", "ok"):
+        arr = np.empty(N, dtype=getattr(a, name).dtype)
+        arr[~curved] = getattr(a, name)
+        arr[curved] = getattr(b, name)
+        out[name] = arr
+    return _Fit(**out)
+
+
+def _fit_erf(P: np.ndarray, u: np.ndarray, iters: int = 3, step: np.ndarray | None = None,
+             kappa: np.ndarray | None = None) -> _Fit:
     """ML fit of ``A + B Phi(d_k(t) / s)``: Gauss–Newton over (A, B, t, s), batched.
 
     ``d_k(t)`` is the signed distance (bright side positive) of sample ``k``, at
@@ -454,48 +555,84 @@ def _refine_erf(P: np.ndarray, u: np.ndarray, iters: int = 6, step: np.ndarray |
         d = (sqrt(1 + 2 v c kappa + v^2 kappa^2) - 1) / kappa
           = (2 v c + v^2 kappa) / (sqrt(1 + 2 v c kappa + v^2 kappa^2) + 1),
 
-    ``c = |n . direction|`` (``d = v c`` for a straight edge, ``d = v`` along the
-    normal).  Rows crossing a small circle obliquely thus still see the right
-    distances. ``t`` is the edge offset along the sampling direction; ``s`` the blur
-    along the normal.
+    ``c = |n . direction|``, i.e. ``d = v c + (kappa / 2)(1 - c^2) v^2 + O(v^3)``
+    (``d = v c`` for a straight edge, ``d = v`` along the normal).  A row that
+    crosses a small disc obliquely comes out on its far side where ``d`` stops
+    growing; samples with ``dd/dv < 0.3 c`` are left out of the fit.  ``t`` is the
+    edge offset along the sampling direction, ``s`` the blur along the normal.
+
+    Started from the grey-moment step (Tabatabai–Mitchell), 3 Gauss–Newton steps
+    (converged to < 1e-5 px on noise-free edges).  Arrays are laid out (K, N) and the
+    per-sample arithmetic runs in float32 (1e-7 relative: 2e-5 grey on a 200-grey
+    step, 1e-7 px); the 4x4 normal equations are solved in float64.
     """
-    N = P.shape[0]
-    c = np.ones(N) if step is None else step
-    kap = np.zeros(N) if kappa is None else np.clip(np.nan_to_num(kappa), -0.5, 0.5)
-    start = _refine_moments(P, u)
-    t = np.where(start.ok, np.clip(start.t, u[0], u[-1]), 0.0)
-    A = P[:, :2].mean(axis=1)
-    B = P[:, -2:].mean(axis=1) - A
-    s = np.maximum(np.where(start.ok, start.sigma, 1.0), 0.3) * c
-    s = np.where(np.isfinite(s), np.clip(s, 0.3, 10.0), 1.0)
-    uu = u[None, :]
-    cc, kk = c[:, None], kap[:, None]
+    N, K = P.shape
+    f32 = np.float32
+    c = np.ones(N) if step is None else np.asarray(step, np.float64)
+    curved = kappa is not None and bool(np.any(kappa != 0))
+    PT = np.ascontiguousarray(P.T, dtype=f32)  # (K, N)
+    t0, h1, h2, ok0 = _moment_step(PT, u)
+    t = np.where(ok0, np.clip(t0, u[0], u[-1]), 0.0).astype(np.float64)
+    A = 0.5 * (PT[0] + PT[1]).astype(np.float64)
+    B = 0.5 * (PT[-1] + PT[-2]).astype(np.float64) - A
+    # blur start from the steepest difference: slope = B / (sqrt(2 pi) s)
+    slope = np.diff(PT, axis=0).max(axis=0).astype(np.float64) / (u[1] - u[0])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.abs(B) / (_SQRT2PI * np.maximum(slope, 1e-12)) * c
+    s = np.clip(np.nan_to_num(s, nan=1.0, posinf=10.0), 0.3, 10.0)
+    uu = u.astype(f32)[:, None]
+    cc = c.astype(f32)[None, :]
+    if curved:
+        kk = np.clip(np.nan_to_num(kappa), -0.5, 0.5).astype(f32)[None, :]
+    W = None
+    Pmax = np.abs(P).max(axis=1) + 1.0
 
-    def dist(v):
-        S = np.sqrt(1.0 + 2.0 * v * cc * kk + (v * kk) ** 2)
-        return (2.0 * v * cc + v * v * kk) / (S + 1.0), (cc + v * kk) / S
+    def sum0(a):
+        return a.sum(axis=0, dtype=f32).astype(np.float64)
 
-    for _ in range(iters):
-        d, dd_dv = dist(uu - t[:, None])
-        dd_dt = -dd_dv
-        z = d / s[:, None]
-        Phi = ndtr(z)
-        phi = np.exp(-0.5 * z**2) / _SQRT2PI
-        r = P - (A[:, None] + B[:, None] * Phi)
-        g = (B / s)[:, None] * phi
-        J = np.stack([np.ones_like(Phi), Phi, g * dd_dt, -g * z], axis=2)
-        JtJ = np.matmul(J.transpose(0, 2, 1), J)
-        Jtr = np.einsum("nkp,nk->np", J, r)
-        dp = _solve_batched(JtJ, Jtr)
-        A = A + dp[:, 0]
-        B = B + dp[:, 1]
-        t = t + np.clip(dp[:, 2], -1.0, 1.0)
-        s = np.clip(s + np.clip(dp[:, 3], -0.5 * s, 0.5 * s), 0.05, 20.0)
-    r = P - (A[:, None] + B[:, None] * ndtr(dist(uu - t[:, None])[0] / s[:, None]))
-    res = np.sqrt(np.mean(r**2, axis=1))
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        for it in range(iters + 1):
+            v = uu - t.astype(f32)[None, :]
+            if curved:
+                vk = v * kk
+                S = np.sqrt(1.0 + vk * (2.0 * cc + vk))
+                z = v * (2.0 * cc + vk) / (S + 1.0)
+                dd = (cc + vk) / S
+                W = (dd > 0.3 * cc).astype(f32)
+            else:
+                dd = cc
+                z = v * cc
+            z *= (1.0 / s).astype(f32)[None, :]
+            g = np.exp(-0.5 * z * z)
+            Phi = _fast_ndtr(z, g)
+            r = PT - A.astype(f32)[None, :] - B.astype(f32)[None, :] * Phi
+            if W is not None:
+                r *= W
+            if it == iters:
+                break
+            g *= ((B / s) / _SQRT2PI).astype(f32)[None, :]
+            if W is not None:
+                g *= W
+                Phi *= W
+            J2 = g * dd  # = -d model / d t
+            J3 = g * z  # = -d model / d s
+            s00 = sum0(W) if W is not None else np.full(N, float(K))
+            m01, m02, m03 = sum0(Phi), -sum0(J2), -sum0(J3)
+            m11, m12, m13 = sum0(Phi * Phi), -sum0(Phi * J2), -sum0(Phi * J3)
+            m22, m23, m33 = sum0(J2 * J2), sum0(J2 * J3), sum0(J3 * J3)
+            Mfull = [[s00, m01, m02, m03], [m01, m11, m12, m13],
+                     [m02, m12, m22, m23], [m03, m13, m23, m33]]
+            rhs = [sum0(r), sum0(Phi * r), -sum0(J2 * r), -sum0(J3 * r)]
+            dA, dB, dt, ds = _solve_spd(Mfull, rhs)
+            A = A + dA
+            B = np.clip(B + dB, -4.0 * Pmax, 4.0 * Pmax)
+            t = t + np.clip(np.nan_to_num(dt), -1.0, 1.0)
+            s = np.clip(s + np.clip(np.nan_to_num(ds), -0.5 * s, 0.5 * s), 0.1, 20.0)
+    n_used = sum0(W) if W is not None else np.full(N, float(K))
+    res = np.sqrt(sum0(r * r) / np.maximum(n_used, 1.0))
     ok = np.isfinite(t) & (B > 0) & (t > u[0]) & (t < u[-1])
-    # s is already along the normal; report it in sampling-direction units like the
-    # other refiners (the caller multiplies by c)
+    # s is along the normal; report it in sampling-direction units like the other
+    # refiners (the caller multiplies by c)
     return _Fit(t, B, s / c, res, ok)
 
 
@@ -509,7 +646,7 @@ _REFINER_FUNCS = {
 
 # Default profile half-widths R (samples u = -R..R): enough plateau for the erf's
 # grey levels, the classic small windows for the paper methods.
-_HALF = {"erf": 4, "cubic": 3, "gaussian": 4, "moments": 3, "spline": 3}
+_HALF = {"erf": 5, "cubic": 3, "gaussian": 4, "moments": 3, "spline": 3}
 
 
 def refine_profiles(P: np.ndarray, offsets: np.ndarray, refiner: str = DEFAULT_REFINER) -> _Fit:
@@ -520,7 +657,8 @@ def refine_profiles(P: np.ndarray, offsets: np.ndarray, refiner: str = DEFAULT_R
 
 
 def _float_image(img: np.ndarray) -> np.ndarray:
-    return img if img.dtype == np.float64 else img.astype(np.float64)
+    """C-contiguous view/copy for flat-index gathers (values are cast per gather)."""
+    return np.ascontiguousarray(img)
 
 
 def refine_edges(image: np.ndarray, coarse_xy: np.ndarray, normals: np.ndarray,
@@ -579,7 +717,7 @@ def axis_profiles(imgf: np.ndarray, pix: np.ndarray, normals: np.ndarray, R: int
     k = np.arange(-R, R + 1)
     stride = np.where(horiz, 1, w) * sgn.astype(np.intp)
     idx = (pix[:, 1].astype(np.intp) * w + pix[:, 0])[:, None] + stride[:, None] * k[None, :]
-    P = imgf.ravel()[idx]
+    P = imgf.ravel()[idx].astype(np.float64)
     direction = np.where(horiz[:, None], np.stack([sgn, np.zeros_like(sgn)], 1),
                          np.stack([np.zeros_like(sgn), sgn], 1))
     step = np.abs(np.where(horiz, normals[:, 0], normals[:, 1]))

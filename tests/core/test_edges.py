@@ -1,0 +1,223 @@
+"""Sub-pixel edges against analytic truth: every refiner, 8/16-bit input, thresholds,
+curvature correction.
+
+The images are rendered exactly (not by the simulator, to keep these tests independent
+of it): a straight edge blurred by a Gaussian of sigma ``s`` and integrated over square
+pixels has, at a pixel centre at signed distance ``D`` from the edge (bright side
+positive) with normal ``n``,
+
+    E[Phi((D + U + V) / s)],  U ~ U(+-|nx|/2),  V ~ U(+-|ny|/2),
+
+which is the second difference of ``H(z) = ((z^2 + 1) Phi(z) + z phi(z)) / 2`` (the
+second antiderivative of ``Phi``).  A blurred disc's value is a non-central chi-square
+CDF (the PSF mass inside the disc), integrated over the pixel by supersampling.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.special import chndtr, ndtr
+
+from sheetgauge.core import edges as E
+from sheetgauge.core.edges import (
+    EdgeError,
+    canny_thresholds,
+    correct_curvature,
+    curvature_bias_px,
+    detect_edges,
+    refine_edges,
+)
+
+_S2P = np.sqrt(2 * np.pi)
+
+
+def _G(z):
+    return z * ndtr(z) + np.exp(-0.5 * z * z) / _S2P
+
+
+def _H(z):
+    return 0.5 * ((z * z + 1) * ndtr(z) + z * np.exp(-0.5 * z * z) / _S2P)
+
+
+def box_step(D, n, s):
+    a, b = sorted((abs(n[0]), abs(n[1])), reverse=True)
+    if b < 1e-6:
+        return s * (_G((D + a / 2) / s) - _G((D - a / 2) / s)) / a
+    return s * s * (_H((D + a / 2 + b / 2) / s) - _H((D + a / 2 - b / 2) / s)
+                    - _H((D - a / 2 + b / 2) / s) + _H((D - a / 2 - b / 2) / s)) / (a * b)
+
+
+def render_edge(shape, angle, point, sigma, dark=20.0, bright=230.0):
+    n = np.array([np.cos(angle), np.sin(angle)])
+    y, x = np.mgrid[0:shape[0], 0:shape[1]].astype(float)
+    D = (x - point[0]) * n[0] + (y - point[1]) * n[1]
+    return dark + (bright - dark) * box_step(D, n, sigma), n
+
+
+def render_disc(shape, center, radius, sigma, inside=20.0, outside=230.0, ss=8):
+    y, x = np.mgrid[0:shape[0], 0:shape[1]].astype(float)
+    r = np.hypot(x - center[0], y - center[1])
+    frac = (r < radius).astype(float)
+    band = np.abs(r - radius) < 6 * sigma + 1.0
+    o = (np.arange(ss) + 0.5) / ss - 0.5
+    ox, oy = (a.ravel() for a in np.meshgrid(o, o))
+    rr = np.hypot(x[band][:, None] + ox - center[0], y[band][:, None] + oy - center[1])
+    frac[band] = chndtr((radius / sigma) ** 2, 2, (rr / sigma) ** 2).mean(axis=1)
+    return outside + (inside - outside) * frac
+
+
+def _edge_errors(refiner, *, sigma=1.0, noise=0.0, n_img=12, seed=0, dtype=None, scale=1.0,
+                 sampling="axis"):
+    """Signed distances of the refined points to the true line, over random edges."""
+    rng = np.random.default_rng(seed)
+    errs = []
+    for _ in range(n_img):
+        ang = rng.uniform(0, 2 * np.pi)
+        pt = np.array([24.0, 24.0]) + rng.uniform(-0.5, 0.5, 2)
+        img, n = render_edge((48, 48), ang, pt, sigma)
+        img = img + rng.normal(0, noise, img.shape) if noise else img
+        img = img * scale
+        if dtype is not None:
+            img = np.clip(np.rint(img), 0, np.iinfo(dtype).max).astype(dtype)
+        ep = detect_edges(img, refiner=refiner, sampling=sampling)
+        near = np.hypot(ep.xy[:, 0] - 24, ep.xy[:, 1] - 24) < 12
+        assert near.sum() > 15, "edge not found"
+        errs.append(((ep.xy[near] - pt) @ n) / 1.0)
+        # normals point dark -> bright
+        assert np.all(ep.normal[near] @ n > 0.95)
+    return np.concatenate(errs)
+
+
+# Noise-free accuracy of each refiner on random straight edges (angle, offset), blur
+# sigma 1 px, raw-pixel row/column profiles: the two model fits (erf on the profile,
+# Gaussian on its differences) are exact up to the pixel-box shape (measured ~2e-5
+# px); moments, spline and cubic keep their known offset-dependent errors (measured
+# RMS 0.058, 0.026, 0.061 px).
+@pytest.mark.parametrize("refiner, rms_max, bias_max", [
+    ("erf", 0.0005, 0.0002),
+    ("gaussian", 0.0005, 0.0002),
+    ("moments", 0.075, 0.01),
+    ("spline", 0.035, 0.01),
+    ("cubic", 0.08, 0.01),
+])
+def test_refiner_noise_free_accuracy_on_random_straight_edges(refiner, rms_max, bias_max):
+    d = _edge_errors(refiner)
+    assert np.sqrt(np.mean(d**2)) < rms_max
+    assert abs(d.mean()) < bias_max
+
+
+def test_erf_is_the_most_accurate_refiner_under_noise():
+    rms = {r: np.sqrt(np.mean(_edge_errors(r, noise=5.0, n_img=10, seed=21) ** 2))
+           for r in E.REFINERS}
+    assert min(rms, key=rms.get) == "erf", rms
+
+
+def test_erf_under_noise_is_unbiased_and_near_the_cramer_rao_bound():
+    # contrast 210, sigma 1 px, noise 5 grey: one-row bound (grey levels known)
+    # sigma_n / (B sqrt(sum f^2)) with sum f^2 ~ 1 / (2 sqrt(pi) sigma_eff) per unit c
+    d = _edge_errors("erf", noise=5.0, n_img=30, seed=3)
+    s_eff = np.sqrt(1.0 + 1 / 12)
+    bound_axis = 5.0 / (210 * np.sqrt(1 / (2 * np.sqrt(np.pi) * s_eff)))  # c = 1 rows
+    rms = np.sqrt(np.mean(d**2))
+    assert abs(d.mean()) < 0.01
+    # oblique rows (c < 1) have a lower bound (~sqrt(c)); 1.5x the c = 1 bound is safe
+    assert rms < 1.5 * bound_axis
+
+
+def test_normal_sampling_option_works_but_is_less_exact():
+    d_axis = _edge_errors("erf", n_img=6)
+    d_norm = _edge_errors("erf", n_img=6, sampling="normal")
+    assert np.sqrt(np.mean(d_norm**2)) < 0.03
+    assert np.sqrt(np.mean(d_axis**2)) < np.sqrt(np.mean(d_norm**2))
+
+
+def test_16bit_input_gives_the_same_edges_as_float():
+    d16 = _edge_errors("erf", scale=200.0, dtype=np.uint16, n_img=6, seed=5)
+    assert np.sqrt(np.mean(d16**2)) < 0.002
+    # 12-bit range in a 16-bit container
+    d12 = _edge_errors("erf", scale=16.0, dtype=np.uint16, n_img=6, seed=6)
+    assert np.sqrt(np.mean(d12**2)) < 0.003
+
+
+def test_8bit_quantised_edges_stay_within_a_few_hundredths():
+    d = _edge_errors("erf", dtype=np.uint8, n_img=8, seed=7)
+    assert np.sqrt(np.mean(d**2)) < 0.01
+
+
+def test_contrast_and_sigma_are_reported():
+    img, n = render_edge((40, 40), 0.3, (20.2, 19.7), 1.2)
+    ep = detect_edges(img)
+    assert np.allclose(ep.contrast, 210.0, atol=1.0)
+    # blur along the normal = PSF and pixel box (variance 1/12 for any direction)
+    assert np.allclose(np.median(ep.sigma_px), np.sqrt(1.2**2 + 1 / 12), atol=0.02)
+    assert np.all(ep.residual < 0.5)
+
+
+def test_default_thresholds_find_the_edge_and_ignore_noise():
+    rng = np.random.default_rng(11)
+    img, n = render_edge((64, 64), 1.0, (32.0, 32.0), 1.0)
+    noisy = np.clip(img + rng.normal(0, 3.0, img.shape), 0, 255).astype(np.uint8)
+    lo, hi = canny_thresholds(noisy)
+    assert 0 < lo < hi
+    ep = detect_edges(noisy)
+    d = (ep.xy - [32.0, 32.0]) @ n
+    assert np.all(np.abs(d) < 0.5), "only the true edge, no noise edges"
+    assert len(ep) > 40  # ~the whole line inside the border margin
+    flat = np.clip(200 + rng.normal(0, 3.0, (64, 64)), 0, 255).astype(np.uint8)
+    assert len(detect_edges(flat)) == 0
+
+
+def test_thresholds_override_and_roi_offset():
+    img, n = render_edge((60, 80), 0.0, (40.3, 30.0), 1.0)
+    full = detect_edges(img)
+    roi = detect_edges(img, roi=(20, 10, 40, 40))
+    assert len(roi) > 20
+    assert np.allclose(roi.xy[:, 0], 40.3, atol=0.002)
+    assert roi.xy[:, 1].min() >= 10 and roi.xy[:, 1].max() < 50
+    none = detect_edges(img, canny_low=5000, canny_high=6000)
+    assert len(none) == 0
+    assert len(full) > len(roi)
+
+
+def test_refine_edges_from_given_points_and_normals():
+    img, n = render_edge((40, 40), 0.5, (20.0, 20.0), 1.0)
+    t = np.array([-n[1], n[0]])
+    start = np.array([20.0, 20.0]) + np.outer(np.arange(-8, 9), t) + 0.4 * n
+    ep = refine_edges(img, start, n[None, :].repeat(len(start), 0))
+    d = (ep.xy - [20.0, 20.0]) @ n
+    assert len(ep) == len(start)
+    assert np.abs(d).max() < 0.001
+
+
+@pytest.mark.parametrize("radius", [5.0, 12.0, 40.0])
+@pytest.mark.parametrize("polarity", ["dark_disc", "hole"])
+def test_disc_radius_with_curvature_correction(radius, polarity):
+    sz = int(2 * radius + 24)
+    c = np.array([sz / 2 + 0.31, sz / 2 - 0.17])
+    ins, out = (20.0, 230.0) if polarity == "dark_disc" else (230.0, 20.0)
+    img = render_disc((sz, sz), c, radius, 1.0, ins, out)
+    ep = detect_edges(img)
+    r = np.hypot(*(ep.xy - c).T)
+    bias = curvature_bias_px(ep.sigma_px, radius)
+    # uncorrected, the 50 % level sits sigma^2 / 2R inside
+    assert abs(np.mean(r - radius) + np.mean(bias)) < 0.01
+    # the curvature sign: positive for a dark disc, negative for a hole
+    assert np.sign(np.median(ep.curvature)) == (1 if polarity == "dark_disc" else -1)
+    assert abs(abs(np.median(ep.curvature)) * radius - 1) < 0.1
+    fixed = correct_curvature(ep, radius)
+    rc = np.hypot(*(fixed.xy - c).T)
+    assert abs(np.mean(rc) - radius) < 0.01
+
+
+def test_bad_input_raises_value_errors():
+    img, _ = render_edge((32, 32), 0.0, (16, 16), 1.0)
+    with pytest.raises(EdgeError):
+        detect_edges(img, refiner="nope")
+    with pytest.raises(EdgeError):
+        detect_edges(np.zeros((32, 32, 3), np.uint8))
+    with pytest.raises(EdgeError):
+        detect_edges(img.astype(np.int64))
+    with pytest.raises(EdgeError):
+        detect_edges(img, roi=(0, 0, 0, 5))
+    assert issubclass(EdgeError, ValueError)
