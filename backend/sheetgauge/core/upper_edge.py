@@ -184,23 +184,107 @@ def _gather(image, q, m, t, s_lo, s_hi, step, lateral):
 def _basis(s, s0, sigma, delta):
     zl = (s - s0[:, None]) / sigma[:, None]
     zu = zl - (delta / sigma)[:, None]
-    Pl = ndtr(-zl)
-    Pu = ndtr(-zu)
-    return zl, zu, Pl, Pu
+    return zl, zu, ndtr(-zl), ndtr(-zu)
 
 
-def _linear(y, wgt, Pl, Pu, two):
-    """Weighted LS for I = c0 + c1 Pu + c2 Pl (c1 only where ``two``)."""
-    one = np.ones_like(Pl)
-    Pu_ = Pu * two[:, None]
-    A = np.stack([one, Pu_, Pl], axis=-1)  # (N, K, 3)
-    Aw = A * wgt[..., None]
-    M = np.einsum("nki,nkj->nij", Aw, A)
-    M[:, 1, 1] += np.where(two, 1e-9, 1.0)
-    b = np.einsum("nki,nk->ni", Aw, y)
-    c = np.linalg.solve(M, b[..., None])[..., 0]
-    r = (y - np.einsum("nki,ni->nk", A, c)) * np.sqrt(wgt)
-    return c, r
+def _lin2(a, b, y, w):
+    """Weighted LS y ~ p a + q b per row (closed-form 2x2)."""
+    waa = (w * a * a).sum(1)
+    wab = (w * a * b).sum(1)
+    wbb = (w * b * b).sum(1)
+    way = (w * a * y).sum(1)
+    wby = (w * b * y).sum(1)
+    det = waa * wbb - wab * wab
+    det = np.where(np.abs(det) < 1e-12, 1e-12, det)
+    return (wbb * way - wab * wby) / det, (waa * wby - wab * way) / det
+
+
+def _levels_lin(y, w, Pl, Pu, two, G):
+    """Grey levels (D, G, B) by weighted LS for the fixed edge positions.
+
+    Single step (``~two``): ``I = D (1 - Pl) + B Pl``.  Double step with a known wall
+    grey ``G``: ``I - G (Pu - Pl) = D (1 - Pu) + B Pl``; with ``G`` NaN (free) the
+    3-parameter solve ``I = D + (G - D) Pu + (B - G) Pl`` is used.
+    """
+    if not two.any():
+        D, B = _lin2(1 - Pl, Pl, y, w)
+        model = D[:, None] + (B - D)[:, None] * Pl
+        return D, np.full(len(y), np.nan), B, (y - model) * np.sqrt(w)
+    if two.all() and np.isfinite(G).all():
+        Gc = G[:, None]
+        D, B = _lin2(1 - Pu, Pl, y - Gc * (Pu - Pl), w)
+        model = D[:, None] + (Gc - D[:, None]) * Pu + (B[:, None] - Gc) * Pl
+        return D, G.copy(), B, (y - model) * np.sqrt(w)
+    twoc = two[:, None]
+    Gc = np.where(np.isfinite(G), G, 0.0)[:, None]
+    a = np.where(twoc, 1 - Pu, 1 - Pl)
+    yy = y - np.where(twoc, Gc * (Pu - Pl), 0.0)
+    D, B = _lin2(a, Pl, yy, w)
+    Gout = np.where(two, np.where(np.isfinite(G), G, np.nan), np.nan)
+    free = two & ~np.isfinite(G)
+    if free.any():
+        one = np.ones_like(Pl[free])
+        A = np.stack([one, Pu[free], Pl[free]], axis=-1)
+        Aw = A * w[free][..., None]
+        M = np.einsum("nki,nkj->nij", Aw, A) + 1e-9 * np.eye(3)[None]
+        c = np.linalg.solve(M, np.einsum("nki,nk->ni", Aw, y[free])[..., None])[..., 0]
+        D[free] = c[:, 0]
+        Gout[free] = c[:, 0] + c[:, 1]
+        B[free] = c[:, 0] + c[:, 1] + c[:, 2]
+    Gm = np.where(two, Gout, 0.0)[:, None]
+    model = np.where(twoc, D[:, None] + (Gm - D[:, None]) * Pu + (B[:, None] - Gm) * Pl, D[:, None] + (B - D)[:, None] * Pl)
+    return D, Gout, B, (y - model) * np.sqrt(w)
+
+
+def _init_edge(y, s, w, delta, G):
+    """Start value of s0: the area (moment) edge of each profile, less the wall's
+    share of a double step (``Δ (G - D) / (B - D)``)."""
+    lo = s.min(axis=1, keepdims=True)
+    hi = s.max(axis=1, keepdims=True)
+    wb = w * (s < lo + 1.5)
+    wd = w * (s > hi - 1.5)
+    B = (wb * y).sum(1) / np.maximum(wb.sum(1), 1)
+    D = (wd * y).sum(1) / np.maximum(wd.sum(1), 1)
+    frac = np.clip((y - D[:, None]) / np.where(np.abs(B - D) < 1e-6, 1e-6, B - D)[:, None], 0, 1)
+    # samples are ~uniform in s: the bright fraction of the window times its length
+    span = (hi - lo)[:, 0]
+    s_edge = lo[:, 0] + span * (w * frac).sum(1) / np.maximum(w.sum(1), 1)
+    wfrac = np.where(np.isfinite(G), (G - D) / np.where(np.abs(B - D) < 1e-6, 1e-6, B - D), 0.3)
+    return s_edge - delta * np.clip(wfrac, 0, 1)
+
+
+def _solve(y, s, w, delta, two, sigma, G, *, search, iters, sigma_free):
+    """Gauss–Newton (variable projection: grey levels solved linearly at each step)
+    for s0 (and sigma), started from the area edge."""
+    sg = sigma.copy()
+    s0 = np.clip(_init_edge(y, s, w, delta, G), -search - delta, search)
+    sw = np.sqrt(w)
+    for _ in range(iters):
+        zl, zu, Pl, Pu = _basis(s, s0, sg, delta)
+        D, Gf, B, r = _levels_lin(y, w, Pl, Pu, two, G)
+        Gm = np.where(two, Gf, D)
+        cu = (Gm - D)[:, None]
+        cl = (B - Gm)[:, None]
+        phl = _INV_SQRT2PI * np.exp(-0.5 * zl * zl)
+        if two.any():
+            phu = _INV_SQRT2PI * np.exp(-0.5 * zu * zu)
+            j0 = (cu * phu + cl * phl) / sg[:, None] * sw
+        else:
+            phu = 0.0
+            j0 = cl * phl / sg[:, None] * sw
+        if sigma_free:
+            j1 = (cu * phu * zu + cl * phl * zl) / sg[:, None] * sw
+            a, b = _lin2(j0, j1, r, np.ones_like(r))
+            s0 = s0 + np.clip(a, -0.5, 0.5)
+            sg = np.clip(sg + np.clip(b, -0.3, 0.3), 0.3, 5.0)
+        else:
+            step = (j0 * r).sum(1) / np.maximum((j0 * j0).sum(1), 1e-12)
+            s0 = s0 + np.clip(step, -0.5, 0.5)
+    zl, zu, Pl, Pu = _basis(s, s0, sg, delta)
+    D, Gf, B, r = _levels_lin(y, w, Pl, Pu, two, G)
+    nfree = 3 + two.astype(int) * (~np.isfinite(G)).astype(int) + int(sigma_free)
+    rms = np.sqrt((r * r).sum(axis=1) / np.maximum(w.sum(axis=1) - nfree, 1))
+    return s0, sg, D, Gf, B, rms
 
 
 def fit_edge_profiles(
@@ -211,20 +295,26 @@ def fit_edge_profiles(
     delta_px: np.ndarray | None = None,
     *,
     sigma_px: float | None = None,
-    half_len: float = 4.0,
+    wall_grey: float | None = None,
+    half_len: float = 3.2,
     step: float = 0.7,
-    lateral=(-0.6, 0.0, 0.6),
-    search: float = 2.0,
+    lateral=(-0.5, 0.5),
+    search: float = 1.6,
     iters: int = 6,
+    wall_sample: int = 600,
 ) -> ProfileFit:
     """Fit the single- or double-step edge model across the edge at every point.
 
     ``delta_px`` (N,) is the crescent width where the wall is visible (0 elsewhere).
-    ``sigma_px`` fixes the blur; None fits it (only where ``delta == 0``; where
-    ``delta > 0`` the median of those fits is used, since σ and a narrow Δ trade off).
+    ``sigma_px`` fixes the blur; None fits it where the wall is hidden and uses their
+    median where it is visible (σ and a narrow Δ trade off).  ``wall_grey`` fixes the
+    wall's grey G; None estimates one G for all visible points by pooled maximum
+    likelihood (the total squared residual minimised over G on a subsample of the
+    widest crescents): where Δ < 2σ the two steps merge and only a known G separates
+    the lower-edge position from the wall's weight in the merged step.
     The first edge is searched on a grid within ``[-search - Δ, search]`` of the input
-    point, then refined by Gauss–Newton; the grey levels are solved linearly at each
-    step (variable projection).  Fully vectorised over points.
+    point, then refined by Gauss–Newton, the grey levels solved linearly at each step
+    (variable projection).  Fully vectorised over points.
     """
     img = np.asarray(image)
     if img.ndim == 3:
@@ -244,85 +334,76 @@ def fit_edge_profiles(
     s_hi = search + half_len + np.zeros(n)
     y, s, wgt = _gather(img, q, m, t, s_lo, s_hi, step, lateral)
 
-    sig0 = 1.0 if sigma_px is None else float(sigma_px)
+    sigma = np.full(n, 1.0 if sigma_px is None else float(sigma_px))
     fit_sigma = sigma_px is None
-    sigma = np.full(n, sig0)
-    if fit_sigma and not (~two).any():
-        fit_sigma = False
-
-    def solve_points(sel, sigma_free):
-        ys, ss, ws, dl, tw = y[sel], s[sel], wgt[sel], delta[sel], two[sel]
-        sg = sigma[sel].copy()
-        k = len(ys)
-        # coarse grid for the first edge
-        grid = np.linspace(0.0, 1.0, 13)
-        lo = -search - dl
-        hi = np.full(k, search)
-        best = np.full(k, np.inf)
-        s0 = np.zeros(k)
-        for g in grid:
-            cand = lo + g * (hi - lo)
-            _, _, Pl, Pu = _basis(ss, cand, sg, dl)
-            _, r = _linear(ys, ws, Pl, Pu, tw)
-            e = (r * r).sum(axis=1)
-            better = e < best
-            best = np.where(better, e, best)
-            s0 = np.where(better, cand, s0)
-        # Gauss-Newton on (s0, sigma) with the grey levels projected out
-        for _ in range(iters):
-            zl, zu, Pl, Pu = _basis(ss, s0, sg, dl)
-            c, r = _linear(ys, ws, Pl, Pu, tw)
-            phl = _INV_SQRT2PI * np.exp(-0.5 * zl * zl)
-            phu = _INV_SQRT2PI * np.exp(-0.5 * zu * zu) * tw[:, None]
-            c1 = c[:, 1:2]
-            c2 = c[:, 2:3]
-            sw = np.sqrt(ws)
-            d_s0 = (c1 * phu + c2 * phl) / sg[:, None] * sw
-            cols = [d_s0]
-            if sigma_free:
-                d_sg = (c1 * phu * zu + c2 * phl * zl) / sg[:, None] * sw
-                cols.append(d_sg)
-            J = np.stack(cols, axis=-1)
-            JTJ = np.einsum("nki,nkj->nij", J, J)
-            JTJ += 1e-9 * np.eye(J.shape[-1])[None]
-            g_ = np.einsum("nki,nk->ni", J, r)
-            step_ = np.linalg.solve(JTJ, g_[..., None])[..., 0]
-            step_ = np.clip(step_, -0.5, 0.5)
-            s0 = s0 + step_[:, 0]
-            if sigma_free:
-                sg = np.clip(sg + step_[:, 1], 0.3, 5.0)
-        zl, zu, Pl, Pu = _basis(ss, s0, sg, dl)
-        c, r = _linear(ys, ws, Pl, Pu, tw)
-        nw = np.maximum(ws.sum(axis=1) - (3 + tw + sigma_free), 1)
-        rms = np.sqrt((r * r).sum(axis=1) / nw)
-        return s0, sg, c, rms
-
     out_s0 = np.zeros(n)
-    out_c = np.zeros((n, 3))
-    out_rms = np.zeros(n)
-    one = ~two if fit_sigma else np.ones(n, bool)
+    D = np.zeros(n)
+    G = np.full(n, np.nan)
+    B = np.zeros(n)
+    rms = np.zeros(n)
+    nanG = np.full(n, np.nan)
+    one = ~two
     if one.any():
-        s0_, sg_, c_, rms_ = solve_points(one, fit_sigma)
-        out_s0[one], sigma[one], out_c[one], out_rms[one] = s0_, sg_, c_, rms_
-    if fit_sigma and two.any():
-        good = np.isfinite(sigma[~two])
-        sigma[two] = float(np.median(sigma[~two][good])) if good.any() else 1.0
-        s0_, sg_, c_, rms_ = solve_points(two, False)
-        out_s0[two], out_c[two], out_rms[two] = s0_, c_, rms_
+        if fit_sigma:
+            # a common start for the blur: converged fits on a subsample
+            idx = np.flatnonzero(one)
+            idx = idx[:: max(1, len(idx) // 400)]
+            r = _solve(y[idx], s[idx], wgt[idx], delta[idx], two[idx], sigma[idx], nanG[idx],
+                       search=search, iters=20, sigma_free=True)
+            sigma[:] = float(np.median(r[1]))
+        # the blur is the optics' (one sigma per call): fixing it makes every edge fit
+        # a well-conditioned 1-D problem; a small sigma error does not move a
+        # symmetric edge
+        r = _solve(y[one], s[one], wgt[one], delta[one], two[one], sigma[one], nanG[one],
+                   search=search, iters=iters, sigma_free=False)
+        out_s0[one], sigma[one], D[one], _, B[one], rms[one] = r
+    if two.any():
+        if fit_sigma:
+            sigma[two] = float(np.median(sigma[one])) if one.sum() >= 10 else 1.0
+        if wall_grey is None:
+            idx = np.flatnonzero(two)
+            idx = idx[np.argsort(-delta[idx])[:wall_sample]]
+            sub = (y[idx], s[idx], wgt[idx], delta[idx], two[idx], sigma[idx])
+            dk = float(np.median(D[one])) if one.any() else float(np.percentile(y[idx], 5))
+            br = float(np.median(B[one])) if one.any() else float(np.percentile(y[idx], 95))
 
-    dark = out_c[:, 0]
-    wall = out_c[:, 0] + out_c[:, 1]
-    bright = out_c[:, 0] + out_c[:, 1] + out_c[:, 2]
-    wall = np.where(two, wall, np.nan)
-    contrast = bright - dark
+            def sse(f):
+                Gv = np.full(len(idx), dk + f * (br - dk))
+                rr = _solve(*sub, Gv, search=search, iters=4, sigma_free=False)
+                return float((rr[5] ** 2).sum())
+
+            fs = np.linspace(0.0, 1.0, 9)
+            es = np.array([sse(f) for f in fs])
+            i = int(np.argmin(es))
+            # refine around the best grid value by golden-section search
+            a_, b_ = fs[max(i - 1, 0)], fs[min(i + 1, len(fs) - 1)]
+            gr = (np.sqrt(5) - 1) / 2
+            c_, d_ = b_ - gr * (b_ - a_), a_ + gr * (b_ - a_)
+            ec, ed = sse(c_), sse(d_)
+            for _ in range(7):
+                if ec < ed:
+                    b_, d_, ed = d_, c_, ec
+                    c_ = b_ - gr * (b_ - a_)
+                    ec = sse(c_)
+                else:
+                    a_, c_, ec = c_, d_, ed
+                    d_ = a_ + gr * (b_ - a_)
+                    ed = sse(d_)
+            wall_grey = dk + 0.5 * (a_ + b_) * (br - dk)
+        Gv = np.full(int(two.sum()), float(wall_grey))
+        r = _solve(y[two], s[two], wgt[two], delta[two], two[two], sigma[two], Gv,
+                   search=search, iters=iters, sigma_free=False)
+        out_s0[two], _, D[two], G[two], B[two], rms[two] = r
+
+    contrast = B - D
     ok = (
         np.isfinite(out_s0)
         & (np.abs(out_s0 + 0.5 * delta) <= search + 0.5 * delta + 0.25)
         & (contrast > 0)
-        & (contrast > 6 * out_rms)
+        & (contrast > 6 * rms)
         & (wgt.sum(axis=1) >= 0.6 * wgt.shape[1])
     )
-    return ProfileFit(out_s0, delta, sigma, bright, wall, dark, out_rms, ok)
+    return ProfileFit(out_s0, delta, sigma, B, G, D, rms, ok)
 
 
 def distance_mean_offset(P: np.ndarray, Q: np.ndarray, m_q: np.ndarray | None = None) -> tuple[float, float]:

@@ -1,0 +1,218 @@
+"""Dimensions of a measured part, tolerance checks, and their standard uncertainty.
+
+Without a part program the automatic set is: every circle's diameter
+(``C<i>.diameter``), the distance between every pair of circle centres
+(``C<i>-C<j>.distance``; only the 4 nearest neighbours of each when there are more
+than 16 circles), the overall extents along the part's own axes (``overall_length``
+along its longest straight edge, ``overall_width`` across it), and the distance
+between every pair of parallel straight edges (``L<i>-L<j>.distance``, angle < 0.5°,
+at least 1 mm apart, overlapping along their length).
+
+Uncertainty (GUM, standard uncertainty ``u``, coverage k = 1):
+``u² = u_fit² + u_cal² + u_T²`` with
+
+* ``u_fit`` from the fits' covariances (edge noise: the residuals of every fit, see
+  ``core.fitting``), propagated to the dimension to first order;
+* ``u_cal = sqrt(2) σ_pos + L σ_scale``: ``σ_scale`` the relative scale uncertainty
+  of the calibration (from the focal lengths' standard deviations) and ``σ_pos`` its
+  point registration (mean reprojection error in mm), both from the calibration
+  record; 0 when none is known (pixel mode);
+* ``u_T = L σ_T / H``: a thickness error ``σ_T`` scales every length measured on the
+  upper face by ``σ_T / H`` (``H`` the camera height).
+
+Tolerances: ``tol_lower`` and ``tol_upper`` are signed deviations from the nominal
+(e.g. -0.05 and +0.05 mm); a dimension passes when
+``nominal + tol_lower <= value <= nominal + tol_upper``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["Dimension", "UncertaintyModel", "check_tolerance", "calibration_uncertainty"]
+
+
+@dataclass(frozen=True)
+class UncertaintyModel:
+    """What besides edge noise limits a length: see the module docstring."""
+
+    scale_rel: float = 0.0
+    position_mm: float = 0.0
+    thickness_sigma_mm: float = 0.0
+    camera_height_mm: float = float("inf")
+
+    def length(self, value: float, u_fit: float) -> float:
+        L = abs(value)
+        u_cal = np.sqrt(2.0) * self.position_mm + L * self.scale_rel
+        u_T = L * self.thickness_sigma_mm / self.camera_height_mm if np.isfinite(self.camera_height_mm) else 0.0
+        return float(np.sqrt(u_fit**2 + u_cal**2 + u_T**2))
+
+
+def calibration_uncertainty(record: dict | None, *, thickness_sigma_mm: float = 0.0) -> UncertaintyModel:
+    """An :class:`UncertaintyModel` from a calibration record (api-v1 fields plus the
+    ``std_deviations`` extra). The relative scale uncertainty is taken as the RMS of
+    ``σ_fx/fx`` and ``σ_fy/fy``: conservative, since the plane pose absorbs part of a
+    focal-length error."""
+    if not record:
+        return UncertaintyModel(thickness_sigma_mm=thickness_sigma_mm)
+    K = np.asarray(record.get("camera_matrix", np.eye(3)), dtype=np.float64).reshape(3, 3)
+    std = record.get("std_deviations") or {}
+    rel = []
+    for name, f in (("fx", K[0, 0]), ("fy", K[1, 1])):
+        s = std.get(name)
+        if s is not None and f > 0 and np.isfinite(s):
+            rel.append(float(s) / f)
+    scale_rel = float(np.sqrt(np.mean(np.square(rel)))) if rel else 0.0
+    mpp = float(record.get("mm_per_px") or 0.0)
+    pos = float(record.get("mean_reprojection_px") or 0.0) * mpp
+    H = float((record.get("plane") or {}).get("camera_height_mm") or np.inf)
+    return UncertaintyModel(scale_rel=scale_rel, position_mm=pos, thickness_sigma_mm=thickness_sigma_mm, camera_height_mm=H)
+
+
+def check_tolerance(value: float | None, nominal: float | None, tol_lower: float | None, tol_upper: float | None):
+    """``True``/``False`` against the tolerance band, ``None`` without a nominal."""
+    if value is None or nominal is None or tol_lower is None or tol_upper is None:
+        return None
+    return bool(nominal + tol_lower - 1e-12 <= value <= nominal + tol_upper + 1e-12)
+
+
+@dataclass(frozen=True)
+class Dimension:
+    """One dimension. ``status`` is 'ok' (measured), 'missing' (a feature it needs was
+    not found) or 'unmatched'; ``features`` the feature ids it was measured from."""
+
+    name: str
+    value: float | None
+    kind: str
+    features: tuple[str, ...] = ()
+    nominal: float | None = None
+    tol_lower: float | None = None
+    tol_upper: float | None = None
+    uncertainty: float | None = None
+    u_fit: float | None = None
+    status: str = "ok"
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def passed(self) -> bool | None:
+        if self.status == "missing":
+            return False if self.nominal is not None else None
+        return check_tolerance(self.value, self.nominal, self.tol_lower, self.tol_upper)
+
+    @property
+    def deviation(self) -> float | None:
+        if self.value is None or self.nominal is None:
+            return None
+        return self.value - self.nominal
+
+    def to_dict(self) -> dict:
+        r = lambda x: None if x is None else float(round(x, 6))  # noqa: E731
+        d = {
+            "name": self.name,
+            "value": r(self.value),
+            "nominal": r(self.nominal),
+            "tol_lower": r(self.tol_lower),
+            "tol_upper": r(self.tol_upper),
+            "pass": self.passed,
+            "uncertainty": r(self.uncertainty),
+            "kind": self.kind,
+            "features": list(self.features),
+            "status": self.status,
+            "deviation": r(self.deviation),
+        }
+        d.update(self.extra)
+        return d
+
+
+def _circle_distance(c1, c2):
+    d = c2.center - c1.center
+    L = float(np.hypot(*d))
+    e = d / L if L > 0 else np.array([1.0, 0.0])
+    # var of e·(c2 - c1), centres independent
+    u = float(np.sqrt(e @ c1.cov[:2, :2] @ e + e @ c2.cov[:2, :2] @ e))
+    return L, u
+
+
+def _line_distance(l1, l2):
+    """Distance between two (nearly) parallel lines: l2's points over the overlap,
+    measured along l1's normal, at the middle of the overlap."""
+    t1 = np.sort([(l1.p1 - l1.point) @ l1.direction, (l1.p2 - l1.point) @ l1.direction])
+    t2 = np.sort([(l2.p1 - l1.point) @ l1.direction, (l2.p2 - l1.point) @ l1.direction])
+    lo, hi = max(t1[0], t2[0]), min(t1[1], t2[1])
+    if hi <= lo:
+        return None
+    tm = 0.5 * (lo + hi)
+    pm = l1.point + tm * l1.direction  # on l1
+    # intersect l2 with the normal of l1 at pm
+    n2 = l2.normal
+    denom = n2 @ l1.normal
+    if abs(denom) < 1e-9:
+        return None
+    s = (l2.offset - n2 @ pm) / denom
+    dist = abs(float(s))
+    t_on_2 = (pm + s * l1.normal - l2.point) @ l2.direction
+    u = float(np.hypot(l1.position_se(tm), l2.position_se(t_on_2)))
+    return dist, u
+
+
+def auto_dimensions(circles, lines, outer_xy, *, model: UncertaintyModel, min_parallel_gap: float = 1.0) -> list[Dimension]:
+    """The automatic dimension set (see the module docstring).
+
+    ``circles``: list of (id, CircleFit); ``lines``: list of (id, LineFit);
+    ``outer_xy``: (N, 2) upper-edge points of the outer contour (or None).
+    """
+    dims: list[Dimension] = []
+    for cid, c in circles:
+        u_fit = 2.0 * float(c.radius_se)
+        dims.append(Dimension(f"{cid}.diameter", 2.0 * c.radius, "diameter", (cid,), uncertainty=model.length(2 * c.radius, u_fit), u_fit=u_fit))
+    n = len(circles)
+    if n >= 2:
+        C = np.array([c.center for _, c in circles])
+        D = np.hypot(*(C[:, None, :] - C[None, :, :]).transpose(2, 0, 1))
+        pairs = set()
+        if n <= 16:
+            pairs = {(i, j) for i in range(n) for j in range(i + 1, n)}
+        else:
+            nn = np.argsort(D, axis=1)[:, 1:5]
+            pairs = {tuple(sorted((i, int(j)))) for i in range(n) for j in nn[i]}
+        for i, j in sorted(pairs):
+            (ia, ca), (ib, cb) = circles[i], circles[j]
+            L, u = _circle_distance(ca, cb)
+            dims.append(Dimension(f"{ia}-{ib}.distance", L, "center_distance", (ia, ib), uncertainty=model.length(L, u), u_fit=u))
+    if outer_xy is not None and len(outer_xy) >= 3:
+        P = np.asarray(outer_xy, dtype=np.float64)
+        P = P[np.isfinite(P).all(axis=1)]
+        if lines:
+            lid, lf = max(lines, key=lambda it: it[1].length)
+            axis = lf.direction
+            ref = (lid,)
+        else:
+            m = P.mean(axis=0)
+            _, _, Vt = np.linalg.svd(P - m, full_matrices=False)
+            axis = Vt[0]
+            ref = ()
+        if axis[0] < 0 or (axis[0] == 0 and axis[1] < 0):
+            axis = -axis
+        perp = np.array([-axis[1], axis[0]])
+        for name, ax in (("overall_length", axis), ("overall_width", perp)):
+            s = P @ ax
+            L = float(s.max() - s.min())
+            # extremes of an edge-point cloud: u_fit ~ noise of the extreme points
+            dims.append(
+                Dimension(name, L, "extent", ref, uncertainty=model.length(L, 0.0), u_fit=None,
+                          extra={"axis": [float(ax[0]), float(ax[1])]})
+            )
+    for a in range(len(lines)):
+        for b in range(a + 1, len(lines)):
+            (ia, la), (ib, lb) = lines[a], lines[b]
+            ang = np.degrees(np.arccos(min(1.0, abs(float(la.direction @ lb.direction)))))
+            if ang > 0.5:
+                continue
+            r = _line_distance(la, lb)
+            if r is None or r[0] < min_parallel_gap:
+                continue
+            dims.append(Dimension(f"{ia}-{ib}.distance", r[0], "line_distance", (ia, ib), uncertainty=model.length(r[0], r[1]), u_fit=r[1],
+                                  extra={"angle_deg": float(ang)}))
+    return dims

@@ -1,0 +1,546 @@
+"""Measuring a part from one backlit image: ``measure_part``.
+
+Stages (each timed in ``timings_ms``):
+
+1. ``prepare``: grey float image; the backlight and part grey levels (Otsu split,
+   median of each side) and the threshold ``Tc`` half-way between them.
+2. ``contours``: the threshold contours of the dark part (``cv2.findContours`` on
+   ``I < Tc``): the largest dark region is the part, its holes its inner contours.
+   Points within 2 px of the image border are no edge and are marked invalid.
+3. ``upper_edge``: the upper/lower edge separation of ``core.upper_edge`` (default
+   ``"per_point"``; ``"distance_mean"`` is paper 000, sec. 4.1, with the sub-pixel Canny
+   edges of ``core.edges``), then the blur's curvature bias is removed.
+4. ``thickness``: every upper-edge point back-projected to the plane T above the
+   measurement plane (paper 000, eq. 13 generalised; ``core.thickness.to_plane``);
+   pixel mode (no camera) keeps pixels.
+5. ``features``: each contour split into lines and arcs, closed circles recognised
+   (``core.features``), fitted on the plane points.
+6. ``dimensions``: the automatic set of ``core.dimensions`` or, with a part program,
+   alignment to the nominal, matching, checks and verdict (``core.parts``).
+
+Units: mm on the calibration's measurement plane (its plane frame) with a camera and
+plane, else px.  Everything is vectorised over edge points.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from .camera import CameraModel, PlanePose, project_plane_points
+from .dimensions import Dimension, UncertaintyModel, auto_dimensions
+from .features import segment_contour
+from .fitting import FitError, fit_circle
+from .thickness import to_plane
+from .upper_edge import (
+    METHODS,
+    contour_frame,
+    curvature_correction,
+    distance_mean_offset,
+    fit_edge_profiles,
+    predict_wall_offset,
+)
+
+__all__ = ["MeasureOptions", "MeasurementResult", "MeasurementError", "NoPartError", "measure_part"]
+
+
+class MeasurementError(ValueError):
+    """The image cannot be measured (bad input); the message says why."""
+
+
+class NoPartError(MeasurementError):
+    """No part found in the image."""
+
+
+@dataclass(frozen=True)
+class MeasureOptions:
+    """Options of :func:`measure_part` (all optional).
+
+    method: 'per_point' (default) or 'distance_mean' (paper 000, sec. 4.1).
+    level: threshold Tc in grey values (default: half-way between backlight and part).
+    thickness_correction: False projects the upper edges to the measurement plane
+        (paper 000, Table 2 'before compensation'); for comparison only.
+    curvature_correction: undo the blur's σ²κ/2 pull on curved edges.
+    segment_tol_px: allowed deviation of contour points from their line/arc, in px
+        (converted to mm with the local scale).
+    min_part_area_px, min_hole_area_px: smaller dark regions / holes are ignored.
+    max_contour_points: contours in the result are thinned to this many points.
+    uncertainty: an UncertaintyModel (calibration and thickness contributions).
+    """
+
+    method: str = "per_point"
+    level: float | None = None
+    thickness_correction: bool = True
+    curvature_correction: bool = True
+    segment_tol_px: float = 0.4
+    min_part_area_px: float = 400.0
+    min_hole_area_px: float = 30.0
+    max_contour_points: int = 2000
+    edge_refiner: str = "erf"
+    uncertainty: UncertaintyModel | None = None
+
+    @classmethod
+    def coerce(cls, options) -> "MeasureOptions":
+        if options is None:
+            return cls()
+        if isinstance(options, cls):
+            return options
+        if isinstance(options, dict):
+            known = {k: v for k, v in options.items() if k in cls.__dataclass_fields__}
+            unknown = set(options) - set(known)
+            if unknown:
+                raise MeasurementError(f"unknown measurement option(s): {', '.join(sorted(unknown))}")
+            opt = cls(**known)
+            if opt.method not in METHODS:
+                raise MeasurementError(f"method must be one of {METHODS}, got {opt.method!r}")
+            return opt
+        raise MeasurementError("options must be a MeasureOptions or a dict")
+
+
+@dataclass(frozen=True)
+class MeasuredContour:
+    id: int
+    kind: str  # 'outer' | 'hole'
+    upper_px: np.ndarray
+    lower_px: np.ndarray  # (N, 2), NaN where the lower edge is hidden
+    xy: np.ndarray  # plane points (mm) or px
+    valid: np.ndarray
+    wall_visible: np.ndarray
+    sigma_px: float
+    touches_border: bool
+
+
+@dataclass(frozen=True)
+class MeasurementResult:
+    """Everything ``measure_part`` found; :meth:`to_dict` gives the api-v1 fields."""
+
+    units: str
+    thickness_mm: float | None
+    thickness_source: str | None
+    image_size: tuple[int, int]
+    circles: list
+    arcs: list
+    lines: list
+    contours: list
+    dimensions: list
+    verdict: str | None
+    timings_ms: dict
+    method: str
+    level: float
+    warnings: list = field(default_factory=list)
+    alignment: dict | None = None
+    profile: dict | None = None
+    max_contour_points: int = 2000
+
+    def dimension(self, name: str) -> Dimension:
+        for d in self.dimensions:
+            if d.name == name:
+                return d
+        raise KeyError(name)
+
+    def to_dict(self) -> dict:
+        def pts(a):
+            a = np.asarray(a, dtype=np.float64).reshape(-1, 2)
+            a = a[np.isfinite(a).all(axis=1)]
+            if len(a) > self.max_contour_points:
+                idx = np.linspace(0, len(a) - 1, self.max_contour_points).round().astype(int)
+                a = a[idx]
+            return np.round(a, 5).tolist()
+
+        contours = []
+        for c in self.contours:
+            ok = c.valid
+            item = {
+                "id": c.id,
+                "kind": c.kind,
+                "upper": pts(c.xy[ok]),
+                "upper_px": pts(c.upper_px[ok]),
+                "touches_border": c.touches_border,
+            }
+            low = ok & c.wall_visible & np.isfinite(c.lower_px).all(axis=1)
+            if low.any():
+                item["lower_px"] = pts(c.lower_px[low])
+            contours.append(item)
+        d = {
+            "units": self.units,
+            "thickness_mm": self.thickness_mm,
+            "thickness_source": self.thickness_source,
+            "image_size": [int(self.image_size[0]), int(self.image_size[1])],
+            "features": {"circles": self.circles, "arcs": self.arcs, "lines": self.lines},
+            "contours": contours,
+            "dimensions": [x.to_dict() for x in self.dimensions],
+            "verdict": self.verdict,
+            "timings_ms": {k: round(v, 2) for k, v in self.timings_ms.items()},
+            "method": self.method,
+            "threshold_level": round(float(self.level), 3),
+            "warnings": list(self.warnings),
+        }
+        if self.alignment is not None:
+            d["alignment"] = self.alignment
+        if self.profile is not None:
+            d["profile"] = self.profile
+        return d
+
+
+# --------------------------------------------------------------------------------------
+def _gray(image) -> np.ndarray:
+    img = np.asarray(image)
+    if img.size == 0:
+        raise MeasurementError("empty image")
+    if img.ndim == 3:
+        if img.shape[2] == 1:
+            img = img[..., 0]
+        elif img.shape[2] in (3, 4):
+            img = cv2.cvtColor(img, cv2.COLOR_BGRA2GRAY if img.shape[2] == 4 else cv2.COLOR_BGR2GRAY)
+        else:
+            raise MeasurementError(f"cannot read an image with {img.shape[2]} channels")
+    if img.ndim != 2:
+        raise MeasurementError(f"expected a 2-D image, got shape {img.shape}")
+    if img.shape[0] < 16 or img.shape[1] < 16:
+        raise MeasurementError(f"image too small to measure: {img.shape[1]}x{img.shape[0]}")
+    if not (np.issubdtype(img.dtype, np.integer) or np.issubdtype(img.dtype, np.floating)):
+        raise MeasurementError(f"unsupported pixel type {img.dtype}")
+    return img.astype(np.float32)
+
+
+def _levels(g: np.ndarray, full_scale: float) -> tuple[float, float, float]:
+    """(dark, bright, level) of a backlit image: Otsu split, median of each side."""
+    sub = g[::4, ::4] if g.size > 400_000 else g
+    lo, hi = float(sub.min()), float(sub.max())
+    if hi - lo < 1e-6:
+        raise NoPartError("no part in the image: the image is uniform")
+    s8 = np.clip((sub - lo) * (255.0 / (hi - lo)), 0, 255).astype(np.uint8)
+    t8, _ = cv2.threshold(s8, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    t = lo + t8 * (hi - lo) / 255.0
+    dark = float(np.median(sub[sub <= t]))
+    bright = float(np.median(sub[sub > t])) if (sub > t).any() else hi
+    noise = float(1.4826 * np.median(np.abs(sub[sub > t] - bright))) if (sub > t).any() else 0.0
+    if bright - dark < max(0.05 * full_scale, 8.0 * noise):
+        raise NoPartError(
+            f"no part in the image: no dark part on a bright backlight (grey levels {dark:.0f} and {bright:.0f})"
+        )
+    return dark, bright, 0.5 * (dark + bright)
+
+
+def _iso_refine(g, P, m, level, span=2.5, step=0.25):
+    """Sub-pixel threshold contour: the level crossing along m (linear interpolation
+    of a bilinearly sampled profile), vectorised."""
+    s = np.arange(-span, span + 1e-9, step)
+    X = (P[:, None, 0] + s[None, :] * m[:, None, 0]).astype(np.float32)
+    Y = (P[:, None, 1] + s[None, :] * m[:, None, 1]).astype(np.float32)
+    prof = cv2.remap(g, X, Y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(np.float64)
+    below = prof < level  # dark side (toward +m)
+    # first index along s where the profile goes from >= level to < level
+    cross = (~below[:, :-1]) & below[:, 1:]
+    has = cross.any(axis=1)
+    # choose the crossing nearest s = 0
+    idx = np.where(cross, np.abs(s[None, :-1] + 0.5 * step), np.inf).argmin(axis=1)
+    a = prof[np.arange(len(P)), idx]
+    b = prof[np.arange(len(P)), idx + 1]
+    frac = np.where(np.abs(a - b) > 1e-9, (a - level) / (a - b), 0.5)
+    off = s[idx] + frac * step
+    return np.where(has, off, np.nan)
+
+
+def _find_contours(g: np.ndarray, level: float, opt: MeasureOptions):
+    mask = (g < level).astype(np.uint8)
+    cs, hier = cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
+    if not cs:
+        raise NoPartError("no part in the image: nothing darker than the backlight")
+    hier = hier[0]
+    areas = np.array([abs(cv2.contourArea(c)) for c in cs])
+    top = [i for i in range(len(cs)) if hier[i][3] < 0]
+    part = max(top, key=lambda i: areas[i]) if top else None
+    if part is None or areas[part] < opt.min_part_area_px:
+        raise NoPartError(
+            f"no part in the image: the largest dark region has {0 if part is None else areas[part]:.0f} px "
+            f"(at least {opt.min_part_area_px:.0f} px needed)"
+        )
+    out = [("outer", cs[part][:, 0, :].astype(np.float64))]
+    child = hier[part][2]
+    holes = []
+    while child >= 0:
+        if areas[child] >= opt.min_hole_area_px and len(cs[child]) >= 12:
+            holes.append(cs[child][:, 0, :].astype(np.float64))
+        child = hier[child][0]
+    # a stable order: holes by position (row-major over the image)
+    holes.sort(key=lambda P: (round(P[:, 1].mean() / 50.0), P[:, 0].mean()))
+    out += [("hole", P) for P in holes]
+    return out
+
+
+def _thin_order(n, k):
+    return np.arange(n) if n <= k else np.linspace(0, n - 1, k).round().astype(int)
+
+
+def measure_part(
+    image: np.ndarray,
+    *,
+    camera: CameraModel | None = None,
+    plane: PlanePose | None = None,
+    thickness_mm: float | None = None,
+    part=None,
+    options: MeasureOptions | dict | None = None,
+    thickness_source: str | None = None,
+) -> MeasurementResult:
+    """Measure a backlit part image.
+
+    Parameters
+    ----------
+    image : 2-D (or colour, converted) 8/16-bit or float array.
+    camera, plane : the calibration (``core.calibration.camera_and_plane``); both None
+        measures in pixels.
+    thickness_mm : part thickness T (None: from ``part`` if it has one, else 0 with a
+        warning in mm mode).
+    part : a ``core.parts.PartProgram`` (nominal, tolerances) or None.
+    options : :class:`MeasureOptions` or a dict of its fields.
+    thickness_source : stored as given ('given', 'part', 'laser', 'none'); the caller
+        (the service) knows where T came from.
+
+    Raises
+    ------
+    MeasurementError (a ValueError) for unusable input, NoPartError when there is no
+    part in the image.
+    """
+    t_all = time.perf_counter()
+    timings: dict[str, float] = {}
+    warnings: list[str] = []
+    opt = MeasureOptions.coerce(options)
+    if opt.method not in METHODS:
+        raise MeasurementError(f"method must be one of {METHODS}, got {opt.method!r}")
+    if (camera is None) != (plane is None):
+        raise MeasurementError("camera and plane must be given together (or neither, for pixel mode)")
+    mm_mode = camera is not None
+
+    T = thickness_mm
+    if T is None and part is not None and getattr(part, "thickness_mm", None) is not None:
+        T = float(part.thickness_mm)
+        thickness_source = thickness_source or "part"
+    if T is not None:
+        T = float(T)
+        if not np.isfinite(T) or T < 0:
+            raise MeasurementError(f"thickness_mm must be a non-negative number, got {thickness_mm!r}")
+    if mm_mode and (T is None):
+        warnings.append("thickness unknown: edges are taken on the measurement plane (T = 0)")
+    if mm_mode and T is not None and T > 0.1 * plane.camera_height_mm:
+        raise MeasurementError(f"thickness {T} mm is implausible for a camera {plane.camera_height_mm:.0f} mm above the plane")
+    T_geo = T if (T is not None and mm_mode) else 0.0
+    T_proj = T_geo if opt.thickness_correction else 0.0
+
+    # 1. prepare
+    t0 = time.perf_counter()
+    raw = np.asarray(image)
+    g = _gray(raw)
+    h, w = g.shape
+    if mm_mode and tuple(camera.image_size) != (w, h):
+        raise MeasurementError(
+            f"image is {w}x{h} px but the calibration is for {camera.image_size[0]}x{camera.image_size[1]} px"
+        )
+    full = float(np.iinfo(raw.dtype).max) if np.issubdtype(raw.dtype, np.integer) else max(float(g.max()), 1.0)
+    dark, bright, level = _levels(g, full)
+    if opt.level is not None:
+        level = float(opt.level)
+        if not dark < level < bright:
+            warnings.append(f"threshold {level} is outside the grey levels of part ({dark:.0f}) and backlight ({bright:.0f})")
+    timings["prepare"] = (time.perf_counter() - t0) * 1e3
+
+    # 2. contours
+    t0 = time.perf_counter()
+    raw_contours = _find_contours(g, level, opt)
+    kinds = [k for k, _ in raw_contours]
+    Ps = [P for _, P in raw_contours]
+    lab = np.concatenate([np.full(len(P), i) for i, P in enumerate(Ps)])
+    Q = np.concatenate(Ps)
+    frames = [contour_frame(P, g) for P in Ps]
+    tvec = np.concatenate([f[0] for f in frames])
+    mvec = np.concatenate([f[1] for f in frames])
+    kap = np.concatenate([f[2] for f in frames])
+    border = (Q[:, 0] < 2) | (Q[:, 1] < 2) | (Q[:, 0] > w - 3) | (Q[:, 1] > h - 3)
+    if border.any():
+        warnings.append(f"the part touches the image border: {int(border.sum())} contour points there are not edges and were left out")
+    timings["contours"] = (time.perf_counter() - t0) * 1e3
+
+    # 3. upper edges
+    t0 = time.perf_counter()
+    if mm_mode and T_geo > 0:
+        delta = predict_wall_offset(camera, plane, Q, mvec, T_geo, kap)
+    else:
+        delta = np.zeros(len(Q))
+    visible = delta > 0.05
+    if opt.method == "per_point":
+        pf = fit_edge_profiles(g, Q, mvec, tvec, np.where(visible, delta, 0.0))
+        s_up = pf.s0 + np.where(visible, delta, 0.0)
+        s_low = np.where(visible, pf.s0, np.nan)
+        ok = pf.ok & ~border
+        sigma = pf.sigma
+    else:
+        from .edges import detect_edges
+        from scipy.spatial import cKDTree
+
+        te = time.perf_counter()
+        E = detect_edges(raw if raw.ndim == 2 else g, refiner=opt.edge_refiner)
+        timings["edges"] = (time.perf_counter() - te) * 1e3
+        s_iso = _iso_refine(g, Q, mvec, level)
+        ok = np.isfinite(s_iso) & ~border
+        s_iso = np.where(ok, s_iso, 0.0)
+        Qs = Q + s_iso[:, None] * mvec
+        dist, j = cKDTree(Qs).query(E.xy, distance_upper_bound=6.0)
+        near = np.isfinite(dist)
+        s_up = s_iso.copy()
+        for i in range(len(Ps)):
+            sel = near & (lab[np.minimum(j, len(Q) - 1)] == i)
+            qi = lab == i
+            D, sgn = distance_mean_offset(E.xy[sel], Qs[qi], mvec[qi])
+            s_up[qi] += sgn * D  # paper 000, eq. 12: Q moved by D
+        s_low = np.full(len(Q), np.nan)
+        sigma = np.full(len(Q), float(np.median(E.sigma_px)) if len(E) else 1.0)
+    if opt.curvature_correction:
+        corr = curvature_correction(kap, sigma)
+        s_up = s_up + corr
+        s_low = s_low + corr
+    upper_px = Q + s_up[:, None] * mvec
+    lower_px = Q + s_low[:, None] * mvec
+    timings["upper_edge"] = (time.perf_counter() - t0) * 1e3
+
+    # 4. thickness conversion
+    t0 = time.perf_counter()
+    if mm_mode:
+        xy = to_plane(camera, plane, upper_px, T_proj)
+        ok &= np.isfinite(xy).all(axis=1)
+        # local scale (mm/px) for tolerances
+        c = np.array([[w / 2, h / 2], [w / 2 + 1, h / 2]])
+        cc = to_plane(camera, plane, c, T_proj)
+        scale = float(np.hypot(*(cc[1] - cc[0])))
+    else:
+        xy = upper_px.copy()
+        scale = 1.0
+    timings["thickness"] = (time.perf_counter() - t0) * 1e3
+
+    # 5. features
+    t0 = time.perf_counter()
+    contours: list[MeasuredContour] = []
+    circles, arcs, lines = [], [], []
+    circle_fits, line_fits = [], []
+    outer_xy = None
+    nC = nA = nL = 0
+    r6 = lambda v: [round(float(x), 6) for x in v]  # noqa: E731
+    for i, (kind, P) in enumerate(raw_contours):
+        sel = lab == i
+        xi, oki = xy[sel], ok[sel]
+        mc = MeasuredContour(
+            id=i,
+            kind=kind,
+            upper_px=upper_px[sel],
+            lower_px=lower_px[sel],
+            xy=xi,
+            valid=oki,
+            wall_visible=visible[sel],
+            sigma_px=float(np.median(sigma[sel][oki])) if oki.any() else float("nan"),
+            touches_border=bool(border[sel].any()),
+        )
+        contours.append(mc)
+        if kind == "outer":
+            outer_xy = xi[oki]
+        if oki.sum() < 8:
+            warnings.append(f"contour {i} ({kind}) has too few valid edge points to fit")
+            continue
+        feats = segment_contour(xi, tol=opt.segment_tol_px * scale, valid=oki, closed=True)
+        if feats.circle is not None:
+            nC += 1
+            cf = feats.circle
+            cid = f"C{nC}"
+            try:
+                cpx = fit_circle(upper_px[sel][oki]).center
+            except FitError:
+                cpx = np.array([np.nan, np.nan])
+            circles.append({
+                "id": cid,
+                "contour_id": i,
+                "center": r6(cf.center),
+                "diameter": round(2 * cf.radius, 6),
+                "center_px": r6(cpx),
+                "roundness": round(cf.roundness, 6),
+                "n_points": int(cf.n_points),
+                "center_se": r6(cf.center_se),
+                "diameter_se": round(2 * cf.radius_se, 6),
+                "kind": kind,
+            })
+            circle_fits.append((cid, cf))
+        for seg in feats.segments:
+            if seg.kind == "arc":
+                nA += 1
+                cf = seg.fit
+                cpx = (
+                    project_plane_points(camera, plane, cf.center[None], T_proj)[0]
+                    if mm_mode
+                    else cf.center
+                )
+                arcs.append({
+                    "id": f"A{nA}",
+                    "contour_id": i,
+                    "center": r6(cf.center),
+                    "diameter": round(2 * cf.radius, 6),
+                    "center_px": r6(cpx),
+                    "roundness": round(cf.roundness, 6),
+                    "n_points": int(cf.n_points),
+                    "start_angle": round(seg.start_angle, 4),
+                    "end_angle": round(seg.end_angle, 4),
+                })
+            else:
+                nL += 1
+                lf = seg.fit
+                lid = f"L{nL}"
+                lines.append({
+                    "id": lid,
+                    "contour_id": i,
+                    "p1": r6(lf.p1),
+                    "p2": r6(lf.p2),
+                    "straightness": round(lf.straightness, 6),
+                    "n_points": int(lf.n_points),
+                    "length": round(lf.length, 6),
+                })
+                line_fits.append((lid, lf))
+    timings["features"] = (time.perf_counter() - t0) * 1e3
+
+    # 6. dimensions
+    t0 = time.perf_counter()
+    model = opt.uncertainty or UncertaintyModel()
+    if mm_mode and model.camera_height_mm == float("inf"):
+        model = UncertaintyModel(model.scale_rel, model.position_mm, model.thickness_sigma_mm, plane.camera_height_mm)
+    verdict = None
+    alignment = profile = None
+    if part is None:
+        dims = auto_dimensions(circle_fits, line_fits, outer_xy, model=model)
+    else:
+        if not mm_mode:
+            raise MeasurementError("a part program needs a calibration (mm); pixel mode cannot check tolerances")
+        from .parts import evaluate_part
+
+        ev = evaluate_part(part, circle_fits, line_fits, outer_xy, model=model, thickness_mm=T)
+        dims, verdict, alignment, profile = ev.dimensions, ev.verdict, ev.alignment, ev.profile
+        warnings.extend(ev.warnings)
+    timings["dimensions"] = (time.perf_counter() - t0) * 1e3
+    timings["total"] = (time.perf_counter() - t_all) * 1e3
+
+    return MeasurementResult(
+        units="mm" if mm_mode else "px",
+        thickness_mm=T,
+        thickness_source=thickness_source,
+        image_size=(w, h),
+        circles=circles,
+        arcs=arcs,
+        lines=lines,
+        contours=contours,
+        dimensions=dims,
+        verdict=verdict,
+        timings_ms=timings,
+        method=opt.method,
+        level=level,
+        warnings=warnings,
+        alignment=alignment,
+        profile=profile,
+        max_contour_points=opt.max_contour_points,
+    )
