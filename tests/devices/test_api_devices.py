@@ -2,6 +2,7 @@
 simulated laser behind the real pyserial driver."""
 
 import json
+import time
 
 import cv2
 import numpy as np
@@ -56,11 +57,47 @@ def test_devices_lists_camera_and_laser_with_states(client):
     assert body["station"]["name"] == "station-1" and body["laser_calibration"] is None
 
 
-def test_capture_needs_a_laser_calibration_or_a_thickness(client):
-    r = client.post("/api/v1/captures", json={"calibration_id": "none"})
-    assert r.status_code == 409 and r.json()["error"]["code"] == "laser_not_calibrated"
+def test_capture_without_a_camera_calibration_is_refused_before_any_device_moves(client):
     r = client.post("/api/v1/captures", json={})
     assert r.status_code == 409 and r.json()["error"]["code"] == "no_calibration"
+    cam = {d["name"]: d for d in client.get("/api/v1/devices").json()["devices"]}["camera"]
+    assert cam["info"]["frames"] == 0
+
+
+def test_a_real_serial_laser_without_calibration_is_a_clear_409(tmp_path):
+    from sheetgauge.devices.sim_serial import SimulatedLaser
+
+    with SimulatedLaser(link_dir=tmp_path) as sim:
+        settings = Settings(data_dir=tmp_path / "data", admin_key=ADMIN, workers=0, sync_wait_s=0.0,
+                            sim_scene=json.dumps(SCENE), laser_backend="serial", laser_port=sim.url)
+        app = create_app(settings)
+        with TestClient(app) as c:
+            c.headers["Authorization"] = f"Bearer {ADMIN}"
+            devs = {d["name"]: d for d in c.get("/api/v1/devices").json()["devices"]}
+            assert devs["laser"]["backend"] == "serial" and devs["laser"]["url"] == sim.url
+            assert devs["laser"]["info"]["model"] == "SGL-45-sim" and devs["laser"]["state"] == "connected"
+            r = c.post("/api/v1/captures", json={"calibration_id": "none"})
+            assert r.status_code == 409 and r.json()["error"]["code"] == "laser_not_calibrated"
+            assert "POST /api/v1/devices/laser/calibration" in r.json()["error"]["message"]
+            close_station(app)
+
+
+def test_simulated_station_calibrates_its_laser_on_first_use_and_the_job_runs(client):
+    r = client.post("/api/v1/captures", json={"calibration_id": "none"})
+    assert r.status_code in (201, 202), r.text
+    body = r.json()
+    assert abs(body["thickness_mm"] - 2.0) < 0.03 and body["thickness_source"] == "laser"
+    cal = client.get("/api/v1/devices/laser/calibration").json()["active"]
+    assert cal["created_by"] == "simulator factory calibration" and len(cal["points"]) == 3
+    assert body["capture"]["laser_calibration_id"] == cal["id"]
+    for _ in range(200):
+        rec = client.get(f"/api/v1/measurements/{body['id']}").json()
+        if rec["status"] in ("done", "failed"):
+            break
+        time.sleep(0.05)
+    assert rec["status"] == "done", rec.get("error")
+    assert rec["units"] == "px" and rec["thickness_source"] == "laser"
+    assert len(rec["features"]["circles"]) >= 1  # the small part's round hole
 
 
 def test_laser_calibration_from_gauge_blocks_then_capture_measures_thickness(client):

@@ -186,6 +186,8 @@ class Station:
             if dev is None or dev._lock.locked():
                 continue
             try:
+                if not dev.info:
+                    dev.identify()  # once: vendor, model, serial, firmware
                 getattr(dev, call)()
             except DeviceError:
                 pass

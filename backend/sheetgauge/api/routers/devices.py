@@ -15,6 +15,7 @@ measurement that was accepted is a job like any other.
 
 from __future__ import annotations
 
+import inspect
 import threading
 from typing import Annotated, Any
 
@@ -176,6 +177,14 @@ def _resolve(session: Session, calibration_id: str | None, part_id: str | None) 
     return cal, part
 
 
+def _ensure_image(state: AppState, session: Session, img: IngestedImage) -> None:
+    # services.ensure_image_row gained ``state`` (it writes the file now); accept both
+    if len(inspect.signature(ensure_image_row).parameters) >= 3:
+        ensure_image_row(state, session, img)
+    else:
+        ensure_image_row(session, img)
+
+
 def _store_measurement(state: AppState, session: Session, principal: Principal, backlit: IngestedImage,
                        spot: IngestedImage | None, *, calibration_id: str | None, part_id: str | None,
                        thickness_mm: float | None, thickness_source: str, serial_number: str | None,
@@ -186,9 +195,9 @@ def _store_measurement(state: AppState, session: Session, principal: Principal, 
     as ``given``); a captured thickness is labelled ``laser`` here.
     """
     cal, part = _resolve(session, calibration_id, part_id)
-    ensure_image_row(session, backlit)
+    _ensure_image(state, session, backlit)
     if spot is not None:
-        ensure_image_row(session, spot)
+        _ensure_image(state, session, spot)
     h = backlit.decoded.header
     m = Measurement(
         image_sha256=backlit.sha256,
@@ -260,7 +269,10 @@ async def post_capture(
 
     laser_rec = None
     if source == "laser":
-        laser_rec = _laser_store(state, station).active()
+        store = _laser_store(state, station)
+        laser_rec = store.active()
+        if laser_rec is None and _is_simulated(station):
+            laser_rec = await _run(_sim_factory_laser_calibration, station, store)
         if laser_rec is None:
             raise ApiError(409, "laser_not_calibrated",
                            "the laser has no calibration, so the thickness cannot be measured: calibrate it "
@@ -306,6 +318,35 @@ async def post_capture(
 
 
 # --- the laser calibration ------------------------------------------------------------------
+SIM_GAUGE_HEIGHTS_MM = (0.0, 5.0, 10.0)
+
+
+def _is_simulated(station: Station) -> bool:
+    from sheetgauge.devices.sim_camera import SimCamera
+
+    return isinstance(station.camera, SimCamera) and station.backends.get("laser") == "sim"
+
+
+def _sim_factory_laser_calibration(station: Station, store) -> dict:
+    """The simulated station's "factory" laser calibration: the same procedure as an
+    operator's (spot frames on gauge blocks of known heights, then the fit), with the
+    simulator putting the gauge blocks under the laser. Runs once, when a simulated
+    station is first asked for a laser thickness."""
+    from sheetgauge.core.thickness import LaserCalibration, locate_laser_spot
+
+    cam = station.camera
+    scene = cam.scene
+    spots = []
+    try:
+        for h in SIM_GAUGE_HEIGHTS_MM:
+            cam.set_scene(scene.with_(part="gauge", thickness_mm=h))
+            spots.append(locate_laser_spot(station.capture(thickness_source="laser").spot).center_px)
+    finally:
+        cam.set_scene(scene)
+    cal = LaserCalibration.fit(spots, SIM_GAUGE_HEIGHTS_MM)
+    points = [{"height_mm": h, "spot_px": [float(v) for v in p]} for h, p in zip(SIM_GAUGE_HEIGHTS_MM, spots)]
+    return store.save(cal, created_by="simulator factory calibration", station=station.name, points=points)
+
 class LaserPointIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
     height_mm: float = Field(ge=0, le=500, description="height of the gauge block under the laser (0: the bare plane)")
