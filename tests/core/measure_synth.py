@@ -67,3 +67,38 @@ def render_part(
     if noise > 0:
         img = img + np.random.default_rng(seed).normal(0, noise, img.shape)
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+def program_from_sim(part, *, tol=(-0.05, 0.05), thickness_mm=None, profile_tol=0.2):
+    """A core.parts.PartProgram dict from a sheetgauge.sim Part (its named dimensions,
+    lines and holes; slots become profile holes)."""
+    import math
+
+    from sheetgauge.sim.geometry import Arc, CircleHole, Line
+
+    def ent(p):
+        if isinstance(p, Line):
+            return {"type": "line", "start": list(p.p0), "end": list(p.p1)}
+        assert isinstance(p, Arc)
+        a0 = math.degrees(p.start_rad)
+        a1 = math.degrees(p.start_rad + p.sweep_rad)
+        return {"type": "arc", "center": list(p.center), "radius": p.radius, "start_angle": a0, "end_angle": a1,
+                "ccw": p.sweep_rad > 0}
+
+    holes = []
+    for h in part.holes:
+        if isinstance(h, CircleHole):
+            holes.append({"name": h.name, "type": "circle", "center": list(h.center_mm), "diameter": h.diameter_mm})
+        else:
+            holes.append({"name": h.name, "type": "profile", "entities": [ent(p) for p in h.contour().primitives]})
+    dims = [{"name": d.name, "kind": d.kind, "refs": list(d.refs), "tol_lower": tol[0], "tol_upper": tol[1]} for d in part.dimensions]
+    return {
+        "name": part.name,
+        "thickness_mm": part.thickness_mm if thickness_mm is None else thickness_mm,
+        "default_tolerance": {"lower": tol[0], "upper": tol[1]},
+        "profile_tolerance_mm": profile_tol,
+        "outer": [ent(p) for p in part.outer.primitives],
+        "holes": holes,
+        "lines": dict(part.lines),
+        "dimensions": dims,
+    }

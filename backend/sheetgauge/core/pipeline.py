@@ -512,11 +512,11 @@ def measure_part(
         model = UncertaintyModel(model.scale_rel, model.position_mm, model.thickness_sigma_mm, plane.camera_height_mm)
     verdict = None
     alignment = profile = None
-    if part is None:
+    if part is not None and not mm_mode:
+        warnings.append("the part program is not checked in pixel mode (no calibration): lengths are in px")
+    if part is None or not mm_mode:
         dims = auto_dimensions(circle_fits, line_fits, outer_xy, model=model)
     else:
-        if not mm_mode:
-            raise MeasurementError("a part program needs a calibration (mm); pixel mode cannot check tolerances")
         from .parts import evaluate_part
 
         ev = evaluate_part(part, circle_fits, line_fits, outer_xy, model=model, thickness_mm=T)

@@ -37,7 +37,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import ndtr
 
 from .camera import CameraModel, PlanePose, backproject_to_plane, project_plane_points
 
@@ -181,10 +180,31 @@ def _gather(image, q, m, t, s_lo, s_hi, step, lateral):
     return vals.reshape(n, -1), s.reshape(n, -1), ok.reshape(n, -1).astype(np.float64)
 
 
+_AS_P = 0.3275911 / np.sqrt(2.0)
+_AS_A = (0.254829592, -0.284496736, 1.421413741, -1.453152027, 1.061405429)
+
+
+def _upper_tail(z: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """Phi(-z) given g = exp(-z²/2) (Abramowitz & Stegun 7.1.26, |error| < 1.5e-7),
+    sharing the exponential with the density."""
+    t = 1.0 / (1.0 + _AS_P * np.abs(z))
+    a1, a2, a3, a4, a5 = _AS_A
+    q = 0.5 * g * t * (a1 + t * (a2 + t * (a3 + t * (a4 + t * a5))))  # = Phi(-|z|)
+    return np.where(z >= 0, q, 1.0 - q)
+
+
 def _basis(s, s0, sigma, delta):
+    """Normalised distances to both edges, their Phi(-z) and exp(-z²/2)."""
     zl = (s - s0[:, None]) / sigma[:, None]
-    zu = zl - (delta / sigma)[:, None]
-    return zl, zu, ndtr(-zl), ndtr(-zu)
+    gl = np.exp(-0.5 * zl * zl)
+    Pl = _upper_tail(zl, gl)
+    if np.any(delta):
+        zu = zl - (delta / sigma)[:, None]
+        gu = np.exp(-0.5 * zu * zu)
+        Pu = _upper_tail(zu, gu)
+    else:
+        zu, gu, Pu = zl, gl, Pl
+    return zl, zu, Pl, Pu, gl, gu
 
 
 def _lin2(a, b, y, w):
@@ -260,14 +280,14 @@ def _solve(y, s, w, delta, two, sigma, G, *, search, iters, sigma_free):
     s0 = np.clip(_init_edge(y, s, w, delta, G), -search - delta, search)
     sw = np.sqrt(w)
     for _ in range(iters):
-        zl, zu, Pl, Pu = _basis(s, s0, sg, delta)
+        zl, zu, Pl, Pu, gl, gu = _basis(s, s0, sg, delta)
         D, Gf, B, r = _levels_lin(y, w, Pl, Pu, two, G)
         Gm = np.where(two, Gf, D)
         cu = (Gm - D)[:, None]
         cl = (B - Gm)[:, None]
-        phl = _INV_SQRT2PI * np.exp(-0.5 * zl * zl)
+        phl = _INV_SQRT2PI * gl
         if two.any():
-            phu = _INV_SQRT2PI * np.exp(-0.5 * zu * zu)
+            phu = _INV_SQRT2PI * gu
             j0 = (cu * phu + cl * phl) / sg[:, None] * sw
         else:
             phu = 0.0
@@ -280,7 +300,7 @@ def _solve(y, s, w, delta, two, sigma, G, *, search, iters, sigma_free):
         else:
             step = (j0 * r).sum(1) / np.maximum((j0 * j0).sum(1), 1e-12)
             s0 = s0 + np.clip(step, -0.5, 0.5)
-    zl, zu, Pl, Pu = _basis(s, s0, sg, delta)
+    zl, zu, Pl, Pu, gl, gu = _basis(s, s0, sg, delta)
     D, Gf, B, r = _levels_lin(y, w, Pl, Pu, two, G)
     nfree = 3 + two.astype(int) * (~np.isfinite(G)).astype(int) + int(sigma_free)
     rms = np.sqrt((r * r).sum(axis=1) / np.maximum(w.sum(axis=1) - nfree, 1))
@@ -301,7 +321,7 @@ def fit_edge_profiles(
     lateral=(-0.5, 0.5),
     search: float = 1.6,
     iters: int = 6,
-    wall_sample: int = 600,
+    wall_sample: int = 400,
 ) -> ProfileFit:
     """Fit the single- or double-step edge model across the edge at every point.
 
@@ -347,7 +367,7 @@ def fit_edge_profiles(
         if fit_sigma:
             # a common start for the blur: converged fits on a subsample
             idx = np.flatnonzero(one)
-            idx = idx[:: max(1, len(idx) // 400)]
+            idx = idx[:: max(1, len(idx) // 300)]
             r = _solve(y[idx], s[idx], wgt[idx], delta[idx], two[idx], sigma[idx], nanG[idx],
                        search=search, iters=20, sigma_free=True)
             sigma[:] = float(np.median(r[1]))
@@ -372,7 +392,7 @@ def fit_edge_profiles(
                 rr = _solve(*sub, Gv, search=search, iters=4, sigma_free=False)
                 return float((rr[5] ** 2).sum())
 
-            fs = np.linspace(0.0, 1.0, 9)
+            fs = np.linspace(0.0, 1.0, 7)
             es = np.array([sse(f) for f in fs])
             i = int(np.argmin(es))
             # refine around the best grid value by golden-section search
@@ -380,7 +400,7 @@ def fit_edge_profiles(
             gr = (np.sqrt(5) - 1) / 2
             c_, d_ = b_ - gr * (b_ - a_), a_ + gr * (b_ - a_)
             ec, ed = sse(c_), sse(d_)
-            for _ in range(7):
+            for _ in range(6):
                 if ec < ed:
                     b_, d_, ed = d_, c_, ec
                     c_ = b_ - gr * (b_ - a_)

@@ -1,0 +1,818 @@
+"""Part programs: the nominal part, its named dimensions and tolerances, and checking a
+measurement against it.
+
+JSON schema (``PartProgram.to_dict`` / ``from_dict``; lengths mm, angles degrees, part
+frame of the drawing)::
+
+    {
+      "schema": "sheetgauge.part/1",
+      "name": "bracket 12",
+      "thickness_mm": 3.0,                       # or null
+      "thickness_tolerance_mm": 0.2,             # a measured T outside nominal ± this fails
+      "default_tolerance": {"lower": -0.1, "upper": 0.1},
+      "profile_tolerance_mm": 0.2,               # max |deviation| of the outer profile
+      "outer": [                                  # closed loop, in order
+        {"type": "line", "start": [x, y], "end": [x, y]},
+        {"type": "arc", "center": [x, y], "radius": r,
+         "start_angle": a0, "end_angle": a1, "ccw": true}
+      ],
+      "holes": [
+        {"name": "A", "type": "circle", "center": [x, y], "diameter": 16.0},
+        {"name": "S1", "type": "profile", "entities": [ ...as in outer... ]}
+      ],
+      "lines": {"l1": 3, "l2": 7},               # named straight edges: index into outer
+      "dimensions": [
+        {"name": "L1", "kind": "center_distance", "refs": ["A", "B"],
+         "nominal": 40.0, "tol_lower": -0.05, "tol_upper": 0.05},
+        {"name": "dA", "kind": "diameter", "refs": ["A"]},          # nominal from geometry,
+        {"name": "L5", "kind": "line_distance", "refs": ["l1", "l2"]} # default tolerance
+      ]
+    }
+
+``nominal`` defaults to the value computed from the geometry, tolerances to the default
+tolerance. Without ``dimensions`` the program gets the automatic set: every round
+hole's diameter, the distances between round-hole centres, and the distance between
+every pair of parallel named lines (``part_from_dxf`` names the outer contour's straight
+edges ``E1``, ``E2``, ...).
+
+Checking a measurement (:func:`evaluate_part`): the measured round holes are aligned to
+the nominal ones by a rigid best fit (hypotheses from pairs of holes with matching
+distance and diameters, scored by how many holes they match, then least squares on all
+matched centres), or, for a part without two holes, by ICP of the outer profile from
+its principal axes; features are matched to the nominal ones within a distance gate;
+each dimension is measured from its matched features, a dimension whose feature is
+missing is reported ``status: "missing"`` (not a wrong value of another feature); the
+outer profile's deviation from the nominal is reported; the verdict is ``"fail"`` when
+any dimension fails or is missing.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .dimensions import Dimension, UncertaintyModel, _circle_distance, _line_distance
+
+__all__ = ["PartProgramError", "PartProgram", "NominalLine", "NominalArc", "NominalHole", "part_from_dxf", "evaluate_part"]
+
+SCHEMA = "sheetgauge.part/1"
+KINDS = ("diameter", "center_distance", "line_distance")
+
+
+class PartProgramError(ValueError):
+    """A part program (JSON or DXF) that cannot be used; the message says why."""
+
+
+def _vec2(v, what) -> np.ndarray:
+    try:
+        a = np.asarray(v, dtype=np.float64).reshape(2)
+    except (TypeError, ValueError):
+        raise PartProgramError(f"{what} must be [x, y], got {v!r}") from None
+    if not np.isfinite(a).all():
+        raise PartProgramError(f"{what} must be finite, got {v!r}")
+    return a
+
+
+def _num(v, what, *, positive=False, allow_none=False):
+    if v is None and allow_none:
+        return None
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        raise PartProgramError(f"{what} must be a number, got {v!r}") from None
+    if not math.isfinite(x) or (positive and x <= 0):
+        raise PartProgramError(f"{what} must be a {'positive ' if positive else ''}finite number, got {v!r}")
+    return x
+
+
+@dataclass(frozen=True)
+class NominalLine:
+    start: np.ndarray
+    end: np.ndarray
+
+    def sample(self, step: float) -> np.ndarray:
+        L = float(np.hypot(*(self.end - self.start)))
+        n = max(2, int(math.ceil(L / step)) + 1)
+        t = np.linspace(0, 1, n)[:, None]
+        return self.start + t * (self.end - self.start)
+
+    @property
+    def direction(self) -> np.ndarray:
+        d = self.end - self.start
+        return d / max(np.hypot(*d), 1e-12)
+
+    def to_dict(self) -> dict:
+        return {"type": "line", "start": self.start.tolist(), "end": self.end.tolist()}
+
+
+@dataclass(frozen=True)
+class NominalArc:
+    center: np.ndarray
+    radius: float
+    start_angle: float
+    end_angle: float
+    ccw: bool = True
+
+    def sweep(self) -> float:
+        s = (self.end_angle - self.start_angle) % 360.0
+        if s == 0:
+            s = 360.0
+        return s if self.ccw else -((self.start_angle - self.end_angle) % 360.0 or 360.0)
+
+    def sample(self, step: float) -> np.ndarray:
+        sw = math.radians(self.sweep())
+        n = max(2, int(math.ceil(abs(sw) * self.radius / step)) + 1)
+        a = math.radians(self.start_angle) + np.linspace(0, sw, n)
+        return self.center + self.radius * np.column_stack([np.cos(a), np.sin(a)])
+
+    def endpoints(self):
+        p = self.sample(max(self.radius, 1e-3) * 10)
+        return p[0], p[-1]
+
+    def to_dict(self) -> dict:
+        return {"type": "arc", "center": self.center.tolist(), "radius": self.radius,
+                "start_angle": self.start_angle, "end_angle": self.end_angle, "ccw": self.ccw}
+
+
+def _entity_from_dict(d: dict, what: str):
+    if not isinstance(d, dict):
+        raise PartProgramError(f"{what} must be an object")
+    t = d.get("type")
+    if t == "line":
+        return NominalLine(_vec2(d.get("start"), f"{what}.start"), _vec2(d.get("end"), f"{what}.end"))
+    if t == "arc":
+        return NominalArc(
+            _vec2(d.get("center"), f"{what}.center"),
+            _num(d.get("radius"), f"{what}.radius", positive=True),
+            _num(d.get("start_angle"), f"{what}.start_angle"),
+            _num(d.get("end_angle"), f"{what}.end_angle"),
+            bool(d.get("ccw", True)),
+        )
+    raise PartProgramError(f"{what}.type must be 'line' or 'arc', got {t!r}")
+
+
+def _sample_loop(entities, step: float) -> np.ndarray:
+    if not entities:
+        return np.zeros((0, 2))
+    return np.vstack([e.sample(step) for e in entities])
+
+
+@dataclass(frozen=True)
+class NominalHole:
+    name: str
+    kind: str  # 'circle' | 'profile'
+    center: np.ndarray
+    diameter: float | None = None
+    entities: tuple = ()
+
+    def to_dict(self) -> dict:
+        if self.kind == "circle":
+            return {"name": self.name, "type": "circle", "center": self.center.tolist(), "diameter": self.diameter}
+        return {"name": self.name, "type": "profile", "entities": [e.to_dict() for e in self.entities]}
+
+
+@dataclass(frozen=True)
+class ProgramDimension:
+    name: str
+    kind: str
+    refs: tuple[str, ...]
+    nominal: float
+    tol_lower: float
+    tol_upper: float
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "kind": self.kind, "refs": list(self.refs), "nominal": self.nominal,
+                "tol_lower": self.tol_lower, "tol_upper": self.tol_upper}
+
+
+@dataclass(frozen=True)
+class PartProgram:
+    """A nominal part with named dimensions and tolerances (see the module docstring)."""
+
+    name: str
+    outer: tuple
+    holes: tuple[NominalHole, ...] = ()
+    lines: dict = field(default_factory=dict)
+    dimensions: tuple[ProgramDimension, ...] = ()
+    thickness_mm: float | None = None
+    thickness_tolerance_mm: float = 0.2
+    default_tolerance: tuple[float, float] = (-0.1, 0.1)
+    profile_tolerance_mm: float | None = 0.2
+
+    # -- geometry --------------------------------------------------------------------
+    def hole(self, name: str) -> NominalHole:
+        for h in self.holes:
+            if h.name == name:
+                return h
+        raise KeyError(name)
+
+    @property
+    def circles(self) -> list[NominalHole]:
+        return [h for h in self.holes if h.kind == "circle"]
+
+    def outer_points(self, step: float = 0.25) -> np.ndarray:
+        return _sample_loop(self.outer, step)
+
+    def nominal_value(self, kind: str, refs) -> float:
+        if kind == "diameter":
+            h = self.hole(refs[0])
+            if h.kind != "circle":
+                raise PartProgramError(f"diameter of {refs[0]!r}: not a round hole")
+            return float(h.diameter)
+        if kind == "center_distance":
+            a, b = self.hole(refs[0]), self.hole(refs[1])
+            return float(np.hypot(*(a.center - b.center)))
+        if kind == "line_distance":
+            l1, l2 = (self.outer[self.lines[r]] for r in refs)
+            n1 = np.array([-l1.direction[1], l1.direction[0]])
+            mid2 = 0.5 * (l2.start + l2.end)
+            return float(abs((mid2 - l1.start) @ n1))
+        raise PartProgramError(f"unknown dimension kind {kind!r} (one of {KINDS})")
+
+    def auto_dimensions(self) -> list[ProgramDimension]:
+        lo, hi = self.default_tolerance
+        out = []
+        circ = self.circles
+        for h in circ:
+            out.append(ProgramDimension(f"{h.name}.diameter", "diameter", (h.name,), float(h.diameter), lo, hi))
+        for i in range(len(circ)):
+            for j in range(i + 1, len(circ)):
+                a, b = circ[i], circ[j]
+                out.append(ProgramDimension(f"{a.name}-{b.name}.distance", "center_distance", (a.name, b.name),
+                                            self.nominal_value("center_distance", (a.name, b.name)), lo, hi))
+        names = sorted(self.lines)
+        for i in range(len(names)):
+            for j in range(i + 1, len(names)):
+                l1, l2 = self.outer[self.lines[names[i]]], self.outer[self.lines[names[j]]]
+                if abs(abs(l1.direction @ l2.direction) - 1) < 1e-6:
+                    v = self.nominal_value("line_distance", (names[i], names[j]))
+                    if v > 1.0:
+                        out.append(ProgramDimension(f"{names[i]}-{names[j]}.distance", "line_distance",
+                                                    (names[i], names[j]), v, lo, hi))
+        return out
+
+    # -- JSON ------------------------------------------------------------------------
+    def to_dict(self) -> dict:
+        return {
+            "schema": SCHEMA,
+            "name": self.name,
+            "thickness_mm": self.thickness_mm,
+            "thickness_tolerance_mm": self.thickness_tolerance_mm,
+            "default_tolerance": {"lower": self.default_tolerance[0], "upper": self.default_tolerance[1]},
+            "profile_tolerance_mm": self.profile_tolerance_mm,
+            "outer": [e.to_dict() for e in self.outer],
+            "holes": [h.to_dict() for h in self.holes],
+            "lines": dict(self.lines),
+            "dimensions": [d.to_dict() for d in self.dimensions],
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "PartProgram":
+        if not isinstance(d, dict):
+            raise PartProgramError("a part program must be a JSON object")
+        name = str(d.get("name") or "part")
+        outer = tuple(_entity_from_dict(e, f"outer[{i}]") for i, e in enumerate(d.get("outer") or []))
+        holes = []
+        seen = set()
+        for i, h in enumerate(d.get("holes") or []):
+            if not isinstance(h, dict):
+                raise PartProgramError(f"holes[{i}] must be an object")
+            hn = str(h.get("name") or f"H{i + 1}")
+            if hn in seen:
+                raise PartProgramError(f"duplicate hole name {hn!r}")
+            seen.add(hn)
+            t = h.get("type", "circle")
+            if t == "circle":
+                holes.append(NominalHole(hn, "circle", _vec2(h.get("center"), f"holes[{i}].center"),
+                                         _num(h.get("diameter"), f"holes[{i}].diameter", positive=True)))
+            elif t == "profile":
+                ents = tuple(_entity_from_dict(e, f"holes[{i}].entities[{k}]") for k, e in enumerate(h.get("entities") or []))
+                if not ents:
+                    raise PartProgramError(f"holes[{i}] ({hn}) has no entities")
+                pts = _sample_loop(ents, 0.5)
+                holes.append(NominalHole(hn, "profile", pts.mean(axis=0), None, ents))
+            else:
+                raise PartProgramError(f"holes[{i}].type must be 'circle' or 'profile', got {t!r}")
+        lines = {}
+        for k, v in (d.get("lines") or {}).items():
+            try:
+                idx = int(v)
+            except (TypeError, ValueError):
+                raise PartProgramError(f"lines[{k!r}] must be an index into outer") from None
+            if not 0 <= idx < len(outer) or not isinstance(outer[idx], NominalLine):
+                raise PartProgramError(f"lines[{k!r}] = {v} is not a straight entity of the outer contour")
+            lines[str(k)] = idx
+        tol = d.get("default_tolerance") or {"lower": -0.1, "upper": 0.1}
+        if not isinstance(tol, dict):
+            raise PartProgramError("default_tolerance must be {'lower': ..., 'upper': ...}")
+        lo = _num(tol.get("lower", -0.1), "default_tolerance.lower")
+        hi = _num(tol.get("upper", 0.1), "default_tolerance.upper")
+        if lo > hi:
+            raise PartProgramError("default_tolerance.lower must not exceed upper")
+        T = _num(d.get("thickness_mm"), "thickness_mm", allow_none=True)
+        if T is not None and T < 0:
+            raise PartProgramError("thickness_mm must be >= 0")
+        prog = cls(
+            name=name,
+            outer=outer,
+            holes=tuple(holes),
+            lines=lines,
+            thickness_mm=T,
+            thickness_tolerance_mm=_num(d.get("thickness_tolerance_mm", 0.2), "thickness_tolerance_mm"),
+            default_tolerance=(lo, hi),
+            profile_tolerance_mm=_num(d.get("profile_tolerance_mm", 0.2), "profile_tolerance_mm", allow_none=True),
+        )
+        dims = []
+        raw_dims = d.get("dimensions")
+        if raw_dims is None:
+            dims = prog.auto_dimensions()
+        else:
+            names = set()
+            for i, x in enumerate(raw_dims):
+                if not isinstance(x, dict):
+                    raise PartProgramError(f"dimensions[{i}] must be an object")
+                nm = str(x.get("name") or "")
+                if not nm:
+                    raise PartProgramError(f"dimensions[{i}] needs a name")
+                if nm in names:
+                    raise PartProgramError(f"duplicate dimension name {nm!r}")
+                names.add(nm)
+                kind = x.get("kind")
+                if kind not in KINDS:
+                    raise PartProgramError(f"dimensions[{i}] ({nm}): kind must be one of {KINDS}, got {kind!r}")
+                refs = tuple(str(r) for r in (x.get("refs") or []))
+                need = 1 if kind == "diameter" else 2
+                if len(refs) != need:
+                    raise PartProgramError(f"dimensions[{i}] ({nm}): {kind} needs {need} refs, got {list(refs)}")
+                for r in refs:
+                    if kind == "line_distance":
+                        if r not in lines:
+                            raise PartProgramError(f"dimensions[{i}] ({nm}): no named line {r!r}")
+                    elif r not in seen:
+                        raise PartProgramError(f"dimensions[{i}] ({nm}): no hole {r!r}")
+                nominal = x.get("nominal")
+                nominal = prog.nominal_value(kind, refs) if nominal is None else _num(nominal, f"dimensions[{i}].nominal")
+                tl = _num(x.get("tol_lower", lo), f"dimensions[{i}].tol_lower")
+                tu = _num(x.get("tol_upper", hi), f"dimensions[{i}].tol_upper")
+                if tl > tu:
+                    raise PartProgramError(f"dimensions[{i}] ({nm}): tol_lower > tol_upper")
+                dims.append(ProgramDimension(nm, kind, refs, float(nominal), tl, tu))
+        return cls(**{**prog.__dict__, "dimensions": tuple(dims)})
+
+
+# -- DXF -----------------------------------------------------------------------------------
+def _bulge_arc(p1: np.ndarray, p2: np.ndarray, bulge: float) -> NominalArc:
+    """The arc of an LWPOLYLINE segment with ``bulge = tan(θ/4)`` (θ the included angle,
+    > 0 counter-clockwise)."""
+    c = p2 - p1
+    d = float(np.hypot(*c))
+    theta = 4.0 * math.atan(bulge)
+    nrm = np.array([-c[1], c[0]]) / d
+    center = 0.5 * (p1 + p2) + nrm * (0.5 * d / math.tan(0.5 * theta))
+    r = abs(0.5 * d / math.sin(0.5 * theta))
+    a1 = math.degrees(math.atan2(*(p1 - center)[::-1]))
+    a2 = math.degrees(math.atan2(*(p2 - center)[::-1]))
+    return NominalArc(center, r, a1, a2, bulge > 0)
+
+
+def _ends(e):
+    if isinstance(e, NominalLine):
+        return e.start, e.end
+    return e.endpoints()
+
+
+def _reverse(e):
+    if isinstance(e, NominalLine):
+        return NominalLine(e.end, e.start)
+    return NominalArc(e.center, e.radius, e.end_angle, e.start_angle, not e.ccw)
+
+
+def _chain(entities, tol: float) -> list[list]:
+    """Chain open entities into closed loops by matching end points."""
+    rest = list(entities)
+    loops = []
+    while rest:
+        loop = [rest.pop(0)]
+        start, end = _ends(loop[0])
+        progressed = True
+        while progressed and np.hypot(*(end - start)) > tol:
+            progressed = False
+            for i, e in enumerate(rest):
+                a, b = _ends(e)
+                if np.hypot(*(a - end)) <= tol:
+                    loop.append(e)
+                elif np.hypot(*(b - end)) <= tol:
+                    e = _reverse(e)
+                    loop.append(e)
+                else:
+                    continue
+                rest.pop(i)
+                end = _ends(loop[-1])[1]
+                progressed = True
+                break
+        if np.hypot(*(end - start)) > tol:
+            raise PartProgramError(
+                f"the DXF contour starting at ({start[0]:.3f}, {start[1]:.3f}) is not closed "
+                f"(gap at ({end[0]:.3f}, {end[1]:.3f}))"
+            )
+        loops.append(loop)
+    return loops
+
+
+def _loop_area(loop) -> float:
+    P = _sample_loop(loop, 0.5)
+    x, y = P[:, 0], P[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def part_from_dxf(data: bytes | str, *, name: str = "part", thickness_mm: float | None = None) -> PartProgram:
+    """A nominal part from a DXF drawing (model space, units as drawn, taken as mm).
+
+    LINE, ARC and LWPOLYLINE (with bulges) entities are chained into closed loops,
+    CIRCLEs are loops of their own; the loop enclosing the largest area is the outer
+    contour, every other loop a hole (CIRCLEs round holes ``H1, H2, ...`` in reading
+    order, others profile holes ``P1, ...``). The outer contour's straight edges are
+    named ``E1, E2, ...`` in order; the automatic dimension set is attached.
+    """
+    import ezdxf
+    from ezdxf import recover
+
+    try:
+        if isinstance(data, str):
+            data = data.encode("utf-8")
+        doc, auditor = recover.read(io.BytesIO(data))
+    except Exception as e:  # ezdxf raises several types for garbage input
+        raise PartProgramError(f"not a readable DXF file: {e}") from None
+    msp = doc.modelspace()
+    open_ents, circles = [], []
+    for e in msp:
+        t = e.dxftype()
+        if t == "LINE":
+            a = np.array(e.dxf.start[:2], float)
+            b = np.array(e.dxf.end[:2], float)
+            if np.hypot(*(b - a)) > 1e-9:
+                open_ents.append(NominalLine(a, b))
+        elif t == "ARC":
+            c = np.array(e.dxf.center[:2], float)
+            open_ents.append(NominalArc(c, float(e.dxf.radius), float(e.dxf.start_angle), float(e.dxf.end_angle), True))
+        elif t == "CIRCLE":
+            circles.append((np.array(e.dxf.center[:2], float), 2.0 * float(e.dxf.radius)))
+        elif t == "LWPOLYLINE":
+            pts = np.array([(p[0], p[1]) for p in e.get_points("xy")], float)
+            bul = [float(p[4]) for p in e.get_points("xyseb")]
+            n = len(pts)
+            closed = bool(e.closed)
+            segs = n if closed else n - 1
+            for i in range(segs):
+                p1, p2 = pts[i], pts[(i + 1) % n]
+                if np.hypot(*(p2 - p1)) < 1e-9:
+                    continue
+                b = bul[i]
+                open_ents.append(NominalLine(p1, p2) if abs(b) < 1e-12 else _bulge_arc(p1, p2, b))
+    if not open_ents and not circles:
+        raise PartProgramError("the DXF has no LINE, ARC, CIRCLE or LWPOLYLINE entities in model space")
+    allpts = [_sample_loop(open_ents, 1.0)] if open_ents else []
+    allpts += [c + np.array([[d / 2, 0], [-d / 2, 0], [0, d / 2], [0, -d / 2]]) for c, d in circles]
+    ext = float(np.ptp(np.vstack(allpts), axis=0).max())
+    loops = _chain(open_ents, max(1e-6 * ext, 1e-4)) if open_ents else []
+    cands = [("loop", lp, abs(_loop_area(lp))) for lp in loops]
+    cands += [("circle", c, math.pi * (c[1] / 2) ** 2) for c in circles]
+    if not cands:
+        raise PartProgramError("the DXF has no closed contour")
+    cands.sort(key=lambda x: -x[2])
+    kind0, outer0, _ = cands[0]
+    if kind0 == "circle":
+        c, dia = outer0
+        outer = (NominalArc(c, dia / 2, 0.0, 360.0, True),)
+    else:
+        outer = tuple(outer0)
+        if _loop_area(list(outer)) < 0:  # counter-clockwise
+            outer = tuple(_reverse(e) for e in reversed(outer))
+    holes_c = sorted([x[1] for x in cands[1:] if x[0] == "circle"], key=lambda cd: (round(-cd[0][1], 3), cd[0][0]))
+    holes_p = [x[1] for x in cands[1:] if x[0] == "loop"]
+    holes = [NominalHole(f"H{i + 1}", "circle", c, d) for i, (c, d) in enumerate(holes_c)]
+    holes += [NominalHole(f"P{i + 1}", "profile", _sample_loop(lp, 0.5).mean(axis=0), None, tuple(lp)) for i, lp in enumerate(holes_p)]
+    lines = {}
+    k = 0
+    for i, e in enumerate(outer):
+        if isinstance(e, NominalLine):
+            k += 1
+            lines[f"E{k}"] = i
+    prog = PartProgram(name=name, outer=outer, holes=tuple(holes), lines=lines, thickness_mm=thickness_mm)
+    return PartProgram(**{**prog.__dict__, "dimensions": tuple(prog.auto_dimensions())})
+
+
+# -- checking a measurement ------------------------------------------------------------------
+@dataclass(frozen=True)
+class PartEvaluation:
+    dimensions: list
+    verdict: str
+    alignment: dict
+    profile: dict | None
+    warnings: list
+
+
+def _kabsch(A: np.ndarray, B: np.ndarray):
+    """Rigid (R, t) minimising |R A + t - B|² (no reflection)."""
+    ma, mb = A.mean(axis=0), B.mean(axis=0)
+    H = (A - ma).T @ (B - mb)
+    U, _, Vt = np.linalg.svd(H)
+    dsign = np.sign(np.linalg.det(Vt.T @ U.T)) or 1.0
+    R = Vt.T @ np.diag([1.0, dsign]) @ U.T
+    return R, mb - R @ ma
+
+
+def _align_holes(mc: np.ndarray, md: np.ndarray, nc: np.ndarray, nd: np.ndarray, gate: float):
+    """Hypothesise from hole pairs, keep the transform matching most holes."""
+    best = (0, np.inf, None)
+    nm, nn = len(mc), len(nc)
+    dm = np.hypot(*(mc[:, None] - mc[None]).transpose(2, 0, 1))
+    dn = np.hypot(*(nc[:, None] - nc[None]).transpose(2, 0, 1))
+    for i in range(nn):
+        for j in range(nn):
+            if i == j or dn[i, j] < 2 * gate:
+                continue
+            okd = np.abs(dm - dn[i, j]) < max(gate, 0.01 * dn[i, j])
+            okd &= (np.abs(md[:, None] - nd[i]) < max(0.5, 0.05 * nd[i])) & (np.abs(md[None, :] - nd[j]) < max(0.5, 0.05 * nd[j]))
+            for a, b in zip(*np.nonzero(okd)):
+                R, t = _kabsch(mc[[a, b]], nc[[i, j]])
+                P = mc @ R.T + t
+                d = np.hypot(*(P[:, None] - nc[None]).transpose(2, 0, 1))
+                dia_ok = np.abs(md[:, None] - nd[None]) < np.maximum(0.5, 0.05 * nd[None])
+                d = np.where(dia_ok, d, np.inf)
+                m = d.min(axis=1) < gate
+                score = int(m.sum())
+                err = float(np.sum(d.min(axis=1)[m] ** 2))
+                if score > best[0] or (score == best[0] and err < best[1]):
+                    best = (score, err, (R, t))
+        if best[0] == min(nm, nn) and best[0] >= 3:
+            break
+    return best[2]
+
+
+def _icp(P: np.ndarray, Q: np.ndarray, R, t, iters: int = 30):
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(Q)
+    for _ in range(iters):
+        X = P @ R.T + t
+        d, j = tree.query(X)
+        keep = d < max(3 * np.median(d), 1e-6)
+        R2, t2 = _kabsch(P[keep], Q[j[keep]])
+        if np.abs(R2 - R).max() < 1e-10 and np.abs(t2 - t).max() < 1e-8:
+            R, t = R2, t2
+            break
+        R, t = R2, t2
+    X = P @ R.T + t
+    d, _ = tree.query(X)
+    return R, t, float(np.sqrt(np.mean(d**2)))
+
+
+def _align_profile(P: np.ndarray, Q: np.ndarray):
+    """Outer-profile alignment from principal axes (4 candidate turns), then ICP."""
+    mp, mq = P.mean(axis=0), Q.mean(axis=0)
+
+    def axis(X):
+        _, _, Vt = np.linalg.svd(X - X.mean(axis=0), full_matrices=False)
+        return math.atan2(Vt[0, 1], Vt[0, 0])
+
+    base = axis(Q) - axis(P)
+    best = None
+    sub = P[:: max(1, len(P) // 1500)]
+    for k in range(4):
+        a = base + k * math.pi / 2
+        R = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+        t = mq - R @ mp
+        R, t, rms = _icp(sub, Q, R, t)
+        if best is None or rms < best[2]:
+            best = (R, t, rms)
+    return best[0], best[1]
+
+
+def _sharp_corners(entities, min_turn_deg: float = 10.0) -> np.ndarray:
+    """Junctions of the loop where the tangent turns by more than ``min_turn_deg``."""
+    out = []
+    n = len(entities)
+    for i in range(n):
+        a, b = entities[i], entities[(i + 1) % n]
+        pa = a.sample(0.05)
+        pb = b.sample(0.05)
+        ta = pa[-1] - pa[-2]
+        tb = pb[1] - pb[0]
+        c = float(ta @ tb / max(np.linalg.norm(ta) * np.linalg.norm(tb), 1e-12))
+        if math.degrees(math.acos(max(-1.0, min(1.0, c)))) > min_turn_deg:
+            out.append(pa[-1])
+    return np.array(out).reshape(-1, 2)
+
+
+def _point_in_poly(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    import cv2
+
+    c = poly.astype(np.float32).reshape(-1, 1, 2)
+    return np.array([cv2.pointPolygonTest(c, (float(x), float(y)), False) > 0 for x, y in pts]) if len(pts) < 64 else \
+        _pip_vec(pts, poly)
+
+
+def _pip_vec(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Vectorised even-odd point-in-polygon (chunked)."""
+    x, y = pts[:, 0][:, None], pts[:, 1][:, None]
+    x0, y0 = poly[:, 0][None], poly[:, 1][None]
+    x1, y1 = np.roll(poly[:, 0], -1)[None], np.roll(poly[:, 1], -1)[None]
+    out = np.zeros(len(pts), bool)
+    for s in range(0, len(pts), 256):
+        xs, ys = x[s:s + 256], y[s:s + 256]
+        cond = (y0 > ys) != (y1 > ys)
+        xi = x0 + (ys - y0) * (x1 - x0) / np.where(y1 == y0, 1e-300, y1 - y0)
+        out[s:s + 256] = (cond & (xs < xi)).sum(axis=1) % 2 == 1
+    return out
+
+
+def evaluate_part(
+    part: PartProgram,
+    circles: list,
+    lines: list,
+    outer_xy: np.ndarray | None,
+    *,
+    model: UncertaintyModel,
+    thickness_mm: float | None = None,
+    gate_mm: float = 2.0,
+    corner_gap_mm: float = 1.0,
+) -> PartEvaluation:
+    """Align a measurement to ``part``, match features, check every dimension.
+
+    ``circles``: [(id, CircleFit)], ``lines``: [(id, LineFit)] in plane mm; ``outer_xy``
+    the outer upper-edge points (mm).
+    """
+    warnings: list[str] = []
+    nom = part.circles
+    nc = np.array([h.center for h in nom]).reshape(-1, 2)
+    nd = np.array([h.diameter for h in nom], dtype=float)
+    mc = np.array([c.center for _, c in circles]).reshape(-1, 2)
+    md = np.array([2 * c.radius for _, c in circles], dtype=float)
+    Qouter = part.outer_points(0.25) if part.outer else np.zeros((0, 2))
+    R, t, method = np.eye(2), np.zeros(2), "none"
+    tr = None
+    if len(mc) >= 2 and len(nc) >= 2:
+        tr = _align_holes(mc, md, nc, nd, gate_mm)
+        method = "holes"
+    if tr is None and outer_xy is not None and len(outer_xy) > 10 and len(Qouter):
+        tr = _align_profile(np.asarray(outer_xy), Qouter)
+        method = "profile"
+    if tr is None:
+        warnings.append("the measurement could not be aligned to the part program")
+        method = "none"
+    else:
+        R, t = tr
+    # match circles (nearest within the gate, diameters compatible), then refine on them
+    match: dict[str, int] = {}
+
+    def do_match(R, t):
+        out = {}
+        if len(mc) and len(nc):
+            P = mc @ R.T + t
+            d = np.hypot(*(P[:, None] - nc[None]).transpose(2, 0, 1))
+            dia_ok = np.abs(md[:, None] - nd[None]) < np.maximum(0.5, 0.05 * nd[None])
+            d = np.where(dia_ok, d, np.inf)
+            for k in np.argsort(d, axis=None):
+                a, b = np.unravel_index(k, d.shape)
+                if not np.isfinite(d[a, b]) or d[a, b] > gate_mm:
+                    break
+                if nom[b].name in out or a in out.values():
+                    continue
+                out[nom[b].name] = int(a)
+        return out
+
+    match = do_match(R, t)
+    if method == "holes" and len(match) >= 2:
+        A = np.array([mc[i] for i in match.values()])
+        B = np.array([part.hole(n).center for n in match])
+        R, t = _kabsch(A, B)
+        match = do_match(R, t)
+    if method != "none" and outer_xy is not None and len(outer_xy) > 10 and len(match) < 2 and len(Qouter):
+        R, t, _ = _icp(np.asarray(outer_xy)[:: max(1, len(outer_xy) // 3000)], Qouter, R, t)
+        method = "profile" if method == "none" else method + "+profile"
+        match = do_match(R, t)
+    missing = [h.name for h in nom if h.name not in match]
+    ids = {h: circles[i][0] for h, i in match.items()}
+
+    # named lines: nominal line -> measured line (parallel, close, overlapping)
+    line_match: dict[str, int] = {}
+    if lines and part.lines:
+        for lname, idx in part.lines.items():
+            nl = part.outer[idx]
+            best = None
+            for k, (_, lf) in enumerate(lines):
+                p1 = R @ lf.p1 + t
+                p2 = R @ lf.p2 + t
+                dvec = (p2 - p1) / max(np.hypot(*(p2 - p1)), 1e-12)
+                if abs(abs(dvec @ nl.direction) - 1) > 1 - math.cos(math.radians(2.0)):
+                    continue
+                n = np.array([-nl.direction[1], nl.direction[0]])
+                off = abs(((p1 + p2) / 2 - nl.start) @ n)
+                if off > gate_mm:
+                    continue
+                s = np.sort([(p1 - nl.start) @ nl.direction, (p2 - nl.start) @ nl.direction])
+                L = np.hypot(*(nl.end - nl.start))
+                overlap = min(s[1], L) - max(s[0], 0)
+                if overlap < 0.2 * L:
+                    continue
+                if best is None or overlap > best[0]:
+                    best = (overlap, k)
+            if best is not None:
+                line_match[lname] = best[1]
+
+    dims: list[Dimension] = []
+    for pd in part.dimensions:
+        extra = {}
+        value = u = None
+        status = "ok"
+        feats: tuple[str, ...] = ()
+        if pd.kind in ("diameter", "center_distance"):
+            miss = [r for r in pd.refs if r not in match]
+            if miss:
+                status = "missing"
+                extra["missing"] = miss
+            else:
+                fs = [circles[match[r]][1] for r in pd.refs]
+                feats = tuple(ids[r] for r in pd.refs)
+                if pd.kind == "diameter":
+                    value, u = 2 * fs[0].radius, 2 * fs[0].radius_se
+                else:
+                    value, u = _circle_distance(fs[0], fs[1])
+        else:
+            miss = [r for r in pd.refs if r not in line_match]
+            if miss:
+                status = "missing"
+                extra["missing"] = miss
+            else:
+                l1, l2 = (lines[line_match[r]][1] for r in pd.refs)
+                feats = tuple(lines[line_match[r]][0] for r in pd.refs)
+                r_ = _line_distance(l1, l2)
+                if r_ is None:
+                    status = "missing"
+                    extra["missing"] = list(pd.refs)
+                else:
+                    value, u = r_
+        dims.append(
+            Dimension(pd.name, value, pd.kind, feats, pd.nominal, pd.tol_lower, pd.tol_upper,
+                      uncertainty=None if value is None else model.length(value, u), u_fit=u, status=status, extra=extra)
+        )
+    if part.thickness_mm is not None and thickness_mm is not None and abs(thickness_mm - part.thickness_mm) > 1e-9:
+        tol = part.thickness_tolerance_mm
+        d = Dimension("thickness", float(thickness_mm), "thickness", (), float(part.thickness_mm), -tol, tol)
+        dims.append(d)
+        if d.passed is False:
+            warnings.append(
+                f"the part is {thickness_mm:.3f} mm thick but its program says {part.thickness_mm:.3f} mm"
+            )
+
+    profile = None
+    if outer_xy is not None and len(outer_xy) and len(Qouter) and method != "none":
+        from scipy.spatial import cKDTree
+
+        X = np.asarray(outer_xy) @ R.T + t
+        # outward normals of the nominal (counter-clockwise) outer loop at its samples
+        tang = np.roll(Qouter, -1, axis=0) - np.roll(Qouter, 1, axis=0)
+        tang /= np.maximum(np.linalg.norm(tang, axis=1, keepdims=True), 1e-12)
+        if _loop_area(list(part.outer)) < 0:
+            tang = -tang
+        nrm = np.column_stack([tang[:, 1], -tang[:, 0]])
+        dist, j = cKDTree(Qouter).query(X)
+        dev = np.einsum("ij,ij->i", X - Qouter[j], nrm[j])  # normal distance, > 0: material outside
+        # a blurred sharp corner is rounded off by about the blur: leave out points within
+        # corner_gap of the nominal's sharp corners (reported)
+        corners = _sharp_corners(part.outer)
+        keep = np.ones(len(X), bool)
+        if len(corners):
+            dc, _ = cKDTree(corners).query(X)
+            keep = dc > corner_gap_mm
+        dv = dev[keep] if keep.any() else dev
+        profile = {
+            "max_mm": float(dv.max()),
+            "min_mm": float(dv.min()),
+            "rms_mm": float(np.sqrt(np.mean(dv**2))),
+            "max_abs_mm": float(np.abs(dv).max()),
+            "n_points": int(keep.sum()),
+            "corner_points_excluded": int((~keep).sum()),
+            "corner_gap_mm": corner_gap_mm,
+        }
+        if part.profile_tolerance_mm is not None:
+            tol = float(part.profile_tolerance_mm)
+            dims.append(Dimension("outer_profile", profile["max_abs_mm"], "profile", (), 0.0, 0.0, tol,
+                                  extra={"max_mm": profile["max_mm"], "min_mm": profile["min_mm"]}))
+    verdict = "fail" if any(d.passed is False for d in dims) or method == "none" else "pass"
+    ang = math.degrees(math.atan2(R[1, 0], R[0, 0]))
+    alignment = {
+        "method": method,
+        "rotation_deg": ang,
+        "translation_mm": [float(t[0]), float(t[1])],
+        "matched": {k: ids[k] for k in sorted(ids)},
+        "missing": missing,
+        "lines": {k: lines[v][0] for k, v in line_match.items()},
+    }
+    if missing:
+        warnings.append(f"feature(s) of the part program not found in the image: {', '.join(missing)}")
+    return PartEvaluation(dims, verdict, alignment, profile, warnings)
