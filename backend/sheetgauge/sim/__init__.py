@@ -16,6 +16,8 @@ from .laser import Laser, LaserTruth, laser_hit, render_laser
 from .raster import polygon_coverage
 from .scene import PartLayers, PartTruth, SurfaceGreys, part_layers, part_truth, render_part
 from .sensor import Backlight, Sensor, expose
+from .synthetic import DiscTruth, EdgeTruth, render_disc, render_edge
+from .targets import CircleGridTarget, CodedBoard, CodedTarget, TargetTruth, render_target, target_from_dict, target_pose
 from .station import SimStation, default_camera, default_plane
 from .truth import fit_ellipse, load_truth, save
 
@@ -24,4 +26,6 @@ __all__ = [
     "PartLayers", "PartTruth", "Sensor", "SimStation", "SlotHole", "SurfaceGreys", "default_camera",
     "default_plane", "expose", "fit_ellipse", "laser_hit", "load_truth", "paper_part", "part_layers",
     "part_truth", "polygon_coverage", "render_laser", "render_part", "rounded_polygon", "save", "small_part",
+    "DiscTruth", "EdgeTruth", "render_disc", "render_edge", "CircleGridTarget", "CodedBoard", "CodedTarget",
+    "TargetTruth", "render_target", "target_from_dict", "target_pose",
 ]

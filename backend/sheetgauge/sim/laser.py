@@ -29,7 +29,7 @@ import numpy as np
 from sheetgauge.core.camera import CameraModel, PlanePose, backproject_to_plane, project_plane_points
 
 from .geometry import Part
-from .sensor import Backlight, Sensor, expose
+from .sensor import Backlight, Sensor, expose, gaussian_blur
 from .truth import Record
 
 __all__ = ["Laser", "LaserHit", "LaserTruth", "laser_hit", "render_laser", "spot_radiance"]
@@ -160,23 +160,21 @@ def spot_radiance(camera: CameraModel, plane: PlanePose, laser: Laser, hit_mm: n
 def render_laser(camera: CameraModel, plane: PlanePose, part: Part | None, laser: Laser, *, sensor: Sensor = Sensor(),
                  backlight: Backlight = Backlight(), greys=None, seed: int | None = None) -> tuple[np.ndarray, "LaserTruth"]:
     """The laser-on frame and its truth."""
-    from .scene import SurfaceGreys, part_layers  # local: scene imports nothing from here
+    from .scene import SurfaceGreys, compose, part_layers  # local: scene imports nothing from here
 
     greys = greys if greys is not None else SurfaceGreys()
     shape = (camera.image_size[1], camera.image_size[0])
     bl = Backlight(backlight.level * laser.backlight_scale, backlight.radial_falloff, backlight.gradient)
     radiance = bl.field(shape)
     if part is not None:
-        layers = part_layers(camera, plane, part, shape)
-        dark, top = layers.dark.astype(np.float32), layers.top.astype(np.float32)
-        radiance *= 1.0 - dark
-        radiance += np.float32(greys.wall * laser.ambient_scale) * (dark - top)
-        radiance += np.float32(greys.top * laser.ambient_scale) * top
+        layers = part_layers(camera, plane, part, shape, sigma_px=sensor.blur_sigma_px)
+        compose(radiance, layers, greys.wall * laser.ambient_scale, greys.top * laser.ambient_scale)
     hit = laser_hit(laser, part)
     patch, (rs, cs) = spot_radiance(camera, plane, laser, np.array(hit.point_mm), shape)
     if patch.size:
-        radiance[rs, cs] += patch
-    image = expose(radiance, sensor, seed)
+        # the part layers carry the PSF already; blur the spot alone
+        radiance[rs, cs] += gaussian_blur(patch, sensor.blur_sigma_px) if min(patch.shape) > 1 else patch
+    image = expose(radiance, Sensor(sensor.bits, 0.0, sensor.read_noise_dn, sensor.full_well_e), seed)
     hp = np.array(hit.point_mm)
     p0 = laser.point_at_height(0.0)
     truth = LaserTruth(

@@ -21,6 +21,25 @@ boundaries are handled by the callers, which sample them finely enough that the 
 error is below 1e-4 px. Cost: O(boundary length in px) + one cumulative sum over the
 image.
 
+Blurred coverage (:func:`blurred_coverage`)
+-------------------------------------------
+What a camera records is the scene convolved with the PSF *and* the pixel box, sampled
+at pixel centres: ``d(p) = ∫∫ w(x) K(p − x) dx`` with ``K = G_σ ⊗ box``. Blurring the
+exact box coverage with a sampled Gaussian is *not* that (the box-integrated scene is
+not band-limited: at σ = 1 px a straight edge moves by up to 0.007 px with its sub-pixel
+phase). The exact value follows from Green's theorem with the separable kernel
+``K(x, y) = k(x) k(y)``, ``k(u) = Φ((u + ½)/σ) − Φ((u − ½)/σ)``::
+
+    d(p) = −∮ S(p_x − x) k(p_y − y) dy,   S(u) = ∫_{−∞}^{u} k = F(u + ½) − F(u − ½),
+    F(t) = σ (z Φ(z) + φ(z)),  z = t/σ
+
+(``S`` is the blurred, box-integrated unit step). The boundary integral is taken by
+3-point Gauss–Legendre quadrature on pieces ≤ 0.5 px (the integrand is smooth on the
+scale σ: the result matches a 24×24 Gauss product rule to 1e-8 for σ >= 0.5 px); each
+node adds ``k(p_y − y)`` × the x-differences of ``S`` to a ±(5σ + ½) px window, and a cumulative
+sum along rows restores ``S``'s plateau. Exact up to that quadrature, and the sum over
+pixels is still the area.
+
 Sign: a polygon with positive shoelace area ``½ Σ (x_k y_{k+1} - x_{k+1} y_k)`` in pixel
 coordinates (``x`` right, ``y`` down; clockwise as seen on screen) has ``w = +1`` inside.
 """
@@ -29,9 +48,12 @@ from __future__ import annotations
 
 from typing import Iterable
 
-import numpy as np
+import math
 
-__all__ = ["polygon_coverage", "shoelace_area", "orient"]
+import numpy as np
+from scipy.special import ndtr
+
+__all__ = ["polygon_coverage", "blurred_coverage", "coverage_window", "shoelace_area", "orient"]
 
 
 def shoelace_area(poly: np.ndarray) -> float:
@@ -137,3 +159,110 @@ def polygon_coverage(polygons: Iterable[np.ndarray], shape: tuple[int, int]) -> 
     cov = np.cumsum(acc[:, :W], axis=1)
     np.negative(cov, out=cov)
     return cov
+
+
+_PIECE_PX = 0.5
+_GL_T = np.array([0.5 - 0.5 * math.sqrt(0.6), 0.5, 0.5 + 0.5 * math.sqrt(0.6)])
+_GL_W = np.array([5.0, 8.0, 5.0]) / 18.0
+_INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
+
+
+def _step_profile(u: np.ndarray, sigma: float) -> np.ndarray:
+    """S(u): the unit step blurred by G_σ and integrated over a unit pixel box."""
+    def F(t):
+        z = t / sigma
+        return sigma * (z * ndtr(z) + np.exp(-0.5 * z * z) * _INV_SQRT_2PI)
+
+    return F(u + 0.5) - F(u - 0.5)
+
+
+def _box_kernel(u: np.ndarray, sigma: float) -> np.ndarray:
+    """k(u) = (G_σ ⊗ box)(u)."""
+    return ndtr((u + 0.5) / sigma) - ndtr((u - 0.5) / sigma)
+
+
+def blurred_coverage(
+    polygons: Iterable[np.ndarray], shape: tuple[int, int], sigma: float, chunk: int = 8192
+) -> np.ndarray:
+    """``∫∫ w(x) (G_σ ⊗ box)(p − x) dx`` at every pixel centre ``p`` (see module doc).
+
+    Same orientation convention as :func:`polygon_coverage`; ``sigma`` in px, >= 0.3
+    (below that use :func:`polygon_coverage`: the quadrature assumes a smooth kernel).
+    """
+    if sigma < 0.3:
+        raise ValueError("blurred_coverage needs sigma >= 0.3 px; use polygon_coverage for sharper images")
+    H, W = int(shape[0]), int(shape[1])
+    a, b = _segments(polygons)
+    R = int(math.ceil(5.0 * sigma + 0.5))
+    if len(a) == 0:
+        return np.zeros((H, W))
+    keep = ~(((a[:, 1] < -R) & (b[:, 1] < -R)) | ((a[:, 1] > H + R) & (b[:, 1] > H + R)))
+    keep &= ~((a[:, 0] > W + R) & (b[:, 0] > W + R))
+    keep &= np.abs(b[:, 1] - a[:, 1]) > 0
+    a, b = a[keep], b[keep]
+    a, b = _subdivide(a, b, _PIECE_PX)
+    d = b - a
+    # Gauss-Legendre nodes of every piece; weight = w_q * dy
+    xn = (a[:, None, 0] + _GL_T[None, :] * d[:, None, 0]).ravel()
+    yn = (a[:, None, 1] + _GL_T[None, :] * d[:, None, 1]).ravel()
+    wn = (_GL_W[None, :] * d[:, None, 1]).ravel()
+    # process nodes in row order so that each chunk touches one band of rows
+    order = np.argsort(yn, kind="stable")
+    xn, yn, wn = xn[order], yn[order], wn[order]
+    stride = W + 1
+    acc = np.zeros(H * stride)
+    roff = np.arange(-R, R + 1)
+    coff = np.arange(-R, R + 2)
+    for s0 in range(0, len(xn), chunk):
+        x, y, w = xn[s0 : s0 + chunk], yn[s0 : s0 + chunk], wn[s0 : s0 + chunk]
+        cy = np.rint(y).astype(np.int64)
+        cx = np.floor(x).astype(np.int64)
+        rows = cy[:, None] + roff[None, :]  # (n, 2R+1)
+        ky = _box_kernel(rows - y[:, None], sigma) * w[:, None]
+        ky[(rows < 0) | (rows >= H)] = 0.0
+        cols = cx[:, None] + coff[None, :]  # (n, 2R+2)
+        Sx = _step_profile(cols - x[:, None], sigma)
+        D = np.empty_like(Sx)
+        D[:, 0] = Sx[:, 0]
+        D[:, 1:] = Sx[:, 1:] - Sx[:, :-1]
+        # columns left of the image fold into column 0 (the row's running sum starts
+        # there); columns right of it go to the dropped sink column W
+        colc = np.clip(cols, 0, W)
+        rowc = np.clip(rows, 0, H - 1)
+        r_lo, r_hi = int(rowc.min()), int(rowc.max())
+        idx = ((rowc - r_lo)[:, :, None] * stride + colc[:, None, :]).ravel()
+        val = (ky[:, :, None] * D[:, None, :]).ravel()
+        band = (r_hi - r_lo + 1) * stride
+        acc[r_lo * stride : r_lo * stride + band] += np.bincount(idx, weights=val, minlength=band)
+    cov = np.cumsum(acc.reshape(H, stride)[:, :W], axis=1)
+    np.negative(cov, out=cov)
+    return cov
+
+
+def coverage_window(
+    polygons: Iterable[np.ndarray], shape: tuple[int, int], sigma: float = 0.0
+) -> tuple[np.ndarray, tuple[int, int]]:
+    """Coverage (exact box, or with ``sigma >= 0.3`` the exact PSF ⊗ box) computed only
+    over the polygons' bounding box grown by the kernel's reach, clipped to the image.
+
+    Returns ``(cov, (row0, col0))``: ``cov[i, j]`` is pixel ``(row0 + i, col0 + j)``;
+    pixels outside the window have coverage 0.
+    """
+    polys = [np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in polygons]
+    polys = [p for p in polys if len(p) >= 3]
+    H, W = int(shape[0]), int(shape[1])
+    if not polys:
+        return np.zeros((0, 0)), (0, 0)
+    allp = np.concatenate(polys)
+    R = int(math.ceil(5.0 * sigma + 1.0)) + 2 if sigma >= 0.3 else 2
+    c0 = int(max(0, math.floor(allp[:, 0].min()) - R))
+    c1 = int(min(W, math.ceil(allp[:, 0].max()) + R + 1))
+    r0 = int(max(0, math.floor(allp[:, 1].min()) - R))
+    r1 = int(min(H, math.ceil(allp[:, 1].max()) + R + 1))
+    if c0 >= c1 or r0 >= r1:
+        return np.zeros((0, 0)), (0, 0)
+    shift = np.array([c0, r0], dtype=np.float64)
+    moved = [p - shift for p in polys]
+    sub = (r1 - r0, c1 - c0)
+    cov = blurred_coverage(moved, sub, sigma) if sigma >= 0.3 else polygon_coverage(moved, sub)
+    return cov, (r0, c0)

@@ -25,7 +25,10 @@ silhouette). The top face is ``S`` at height ``T`` (always visible). Both are pr
 with the full camera model and rasterised with exact area coverage (:mod:`.raster`).
 
 Radiance: ``L = L_b (1 − c_dark) + g_wall (c_dark − c_top) + g_top c_top`` with the
-backlight field ``L_b`` (uneven), the wall grey and the top-face grey.
+backlight field ``L_b`` (uneven), the wall grey and the top-face grey, where the
+coverages ``c`` already include the PSF and the pixel box (exactly, see
+:func:`.raster.blurred_coverage`); where the winding number is 2 its excess is removed
+with a sampled Gaussian (it lies inside the dark region, away from its edges).
 
 Sampling: curves are sampled in mm with chord steps ≤ 0.25 px and chord sagitta ≤ 1e-4
 px (so the polygon equals the curve to 1e-4 px); straight lines map to slightly curved
@@ -34,16 +37,17 @@ image lines under distortion, which the 0.25-px step follows to < 1e-6 px.
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from sheetgauge.core.camera import CameraModel, PlanePose, project_plane_points
 
 from .geometry import Arc, CircleHole, Contour, Line, Part, SlotHole
-from .raster import polygon_coverage, shoelace_area
-from .sensor import Backlight, Sensor, expose
+from .raster import blurred_coverage, polygon_coverage, shoelace_area
+from .sensor import Backlight, Sensor, expose, gaussian_blur
 from .truth import Record, fit_ellipse
 
 __all__ = [
@@ -57,6 +61,7 @@ __all__ = [
     "ContourTruth",
     "PartTruth",
     "part_layers",
+    "compose",
     "part_truth",
     "render_part",
     "mm_per_px_at_nadir",
@@ -114,8 +119,64 @@ class PartLayers:
         return self.dark - self.top
 
 
-def part_layers(camera: CameraModel, plane: PlanePose, part: Part, shape: tuple[int, int] | None = None) -> PartLayers:
-    """Coverage layers of ``part`` (in the plane frame, thickness ``part.thickness_mm``)."""
+def _layer(polys: list[np.ndarray], shape: tuple[int, int], sign: float, sigma_px: float, may_overlap: bool,
+           window: tuple[int, int, int, int]) -> np.ndarray:
+    """One coverage layer over ``window = (r0, r1, c0, c1)`` of the image."""
+    r0, r1, c0, c1 = window
+    shift = np.array([c0, r0], dtype=np.float64)
+    moved = [p - shift for p in polys]
+    sub = (r1 - r0, c1 - c0)
+    if sigma_px >= 0.3:
+        cov = blurred_coverage(moved, sub, sigma_px)
+        cov *= sign
+        if may_overlap:
+            # where two walls' shadows overlap the winding number is 2: remove the excess
+            exact = polygon_coverage(moved, sub)
+            exact *= sign
+            exact -= 1.0
+            if exact.max() > 1e-9:
+                np.clip(exact, 0.0, None, out=exact)
+                cov -= gaussian_blur(exact.astype(np.float32), sigma_px)
+    else:
+        cov = polygon_coverage(moved, sub)
+        cov *= sign
+        np.clip(cov, 0.0, 1.0, out=cov)
+        if sigma_px > 0:
+            cov = gaussian_blur(cov.astype(np.float32), sigma_px).astype(np.float64)
+    np.clip(cov, 0.0, 1.0, out=cov)
+    return cov.astype(np.float32)
+
+
+@dataclass(frozen=True)
+class PartLayers:
+    """Pixel coverages over the window ``rows × cols`` of the image (zero outside):
+    ``dark`` (any part of the solid on the ray, in [0, 1]) and ``top`` (the top face);
+    the wall is ``dark − top``. Without blur they are exact pixel-area coverages; with
+    ``sigma_px`` the exact coverages convolved with the PSF and the pixel box."""
+
+    dark: np.ndarray
+    top: np.ndarray
+    rows: slice
+    cols: slice
+    shape: tuple[int, int]
+
+    @property
+    def wall(self) -> np.ndarray:
+        return self.dark - self.top
+
+    def full(self, name: str) -> np.ndarray:
+        """A layer (``dark``, ``top`` or ``wall``) as a full-image float64 array."""
+        out = np.zeros(self.shape)
+        out[self.rows, self.cols] = getattr(self, name)
+        return out
+
+
+def part_layers(
+    camera: CameraModel, plane: PlanePose, part: Part, shape: tuple[int, int] | None = None, sigma_px: float = 0.0
+) -> PartLayers:
+    """Coverage layers of ``part`` (in the plane frame, thickness ``part.thickness_mm``):
+    exact pixel-area coverage, or with ``sigma_px >= 0.3`` the exact coverage convolved
+    with the Gaussian PSF and the pixel box (:func:`.raster.blurred_coverage`)."""
     if shape is None:
         shape = (camera.image_size[1], camera.image_size[0])
     T = float(part.thickness_mm)
@@ -132,19 +193,27 @@ def part_layers(camera: CameraModel, plane: PlanePose, part: Part, shape: tuple[
         if T > 0:
             xt = contour.sample(step, sag)
             top_polys.append(project_plane_points(camera, plane, xt, T))
+    # the window: the silhouette's bounding box grown by the kernel's reach
+    allp = dark_polys[0]
+    reach = int(math.ceil(5.0 * sigma_px + 1.0)) + 2
+    Hs, Ws = int(shape[0]), int(shape[1])
+    c0 = int(np.clip(math.floor(allp[:, 0].min()) - reach, 0, Ws))
+    c1 = int(np.clip(math.ceil(allp[:, 0].max()) + reach + 1, 0, Ws))
+    r0 = int(np.clip(math.floor(allp[:, 1].min()) - reach, 0, Hs))
+    r1 = int(np.clip(math.ceil(allp[:, 1].max()) + reach + 1, 0, Hs))
+    window = (r0, max(r1, r0), c0, max(c1, c0))
     # orientation: the outer contour is counter-clockwise in the plane frame
     sign = 1.0 if shoelace_area(dark_polys[0]) > 0 else -1.0
-    dark = polygon_coverage(dark_polys, shape)
-    dark *= sign
-    np.clip(dark, 0.0, 1.0, out=dark)
+    if r1 <= r0 or c1 <= c0:
+        z = np.zeros((0, 0), np.float32)
+        return PartLayers(z, z, slice(0, 0), slice(0, 0), (Hs, Ws))
+    dark = _layer(dark_polys, shape, sign, sigma_px, T > 0, window)
     if T > 0:
-        top = polygon_coverage(top_polys, shape)
-        top *= sign
-        np.clip(top, 0.0, 1.0, out=top)
+        top = _layer(top_polys, shape, sign, sigma_px, False, window)
         np.minimum(top, dark, out=top)
     else:
         top = dark
-    return PartLayers(dark, top)
+    return PartLayers(dark, top, slice(r0, r1), slice(c0, c1), (Hs, Ws))
 
 
 # -- truth -------------------------------------------------------------------------------
@@ -366,6 +435,15 @@ def part_truth(
     )
 
 
+def compose(radiance: np.ndarray, layers: PartLayers, wall_grey: float, top_grey: float) -> None:
+    """In place: ``L = L_b (1 − dark) + wall (dark − top) + top_grey · top``."""
+    win = radiance[layers.rows, layers.cols]
+    dark, top = layers.dark, layers.top
+    win *= 1.0 - dark
+    win += np.float32(wall_grey) * (dark - top)
+    win += np.float32(top_grey) * top
+
+
 def render_part(
     camera: CameraModel,
     plane: PlanePose,
@@ -382,15 +460,12 @@ def render_part(
     Returns ``(image, truth)``; the image is uint8 (8-bit) or uint16 (12/16-bit).
     """
     shape = (camera.image_size[1], camera.image_size[0])
-    layers = part_layers(camera, plane, part, shape)
+    layers = part_layers(camera, plane, part, shape, sigma_px=sensor.blur_sigma_px)
     radiance = backlight.field(shape)
-    dark = layers.dark.astype(np.float32)
-    top = layers.top.astype(np.float32)
-    # L = L_b (1 - dark) + wall (dark - top) + top_grey top
-    radiance *= 1.0 - dark
-    radiance += np.float32(greys.wall) * (dark - top)
-    radiance += np.float32(greys.top) * top
-    image = expose(radiance, sensor, seed)
+    compose(radiance, layers, greys.wall, greys.top)
+    # the PSF is already in the layers (the backlight is smooth: blurring it is a no-op
+    # to ~1e-5)
+    image = expose(radiance, dataclasses.replace(sensor, blur_sigma_px=0.0), seed)
     truth = None
     if with_truth:
         truth = part_truth(

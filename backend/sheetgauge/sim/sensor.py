@@ -5,16 +5,17 @@ Maths
 Radiance is in units of the sensor's full scale (1.0 = the largest code). The
 simulator's image chain is
 
-    E = box ⊗ L            exact pixel-area integration of the scene (sim.raster)
-    B = G_σ * E            Gaussian PSF, σ in px (cv2.GaussianBlur, kernel ±5σ)
+    B = G_σ ⊗ box ⊗ L      the scene convolved with the Gaussian PSF (σ in px) and the
+                           pixel box, sampled at pixel centres; computed exactly by
+                           sim.raster.blurred_coverage for the piecewise-constant
+                           scene (a sampled Gaussian applied to box-integrated pixels
+                           is not the same: it moves edges by up to ~0.007 px at σ = 1)
     e = B · full_well_e    electrons; shot noise e ~ N(e, e) (Gaussian approximation
                            of Poisson, exact in mean and variance)
     DN = round(e / full_well_e · (2^bits − 1) + N(0, read_noise_dn²)), clipped
 
-Because the PSF and the pixel box are both linear and shift-invariant, applying the
-Gaussian after the exact box integration equals integrating the blurred scene over each
-pixel; the sampled-kernel approximation error is ~exp(-2π²σ²) of the edge contrast
-(3e-9 at σ = 1 px, 3e-6 at σ = 0.8 px): use σ >= 0.8 px where 0.01-px truth matters.
+:func:`gaussian_blur` (sampled Gaussian, ±5σ) remains for smooth fields and for σ below
+0.3 px, where the exact quadrature is not used.
 
 12-bit images are stored in ``uint16`` with values 0…4095; 16-bit use 0…65535.
 
@@ -107,21 +108,28 @@ def gaussian_blur(img: np.ndarray, sigma_px: float) -> np.ndarray:
 
 
 def expose(radiance: np.ndarray, sensor: Sensor, rng: np.random.Generator | int | None = None) -> np.ndarray:
-    """Pixel-integrated radiance (full-scale units) -> quantised sensor image."""
+    """Pixel-integrated radiance (full-scale units) -> quantised sensor image.
+
+    Applies ``sensor.blur_sigma_px`` with a sampled Gaussian (callers that already
+    convolved exactly with the PSF pass a sensor with ``blur_sigma_px = 0``), then shot
+    and read noise as one Gaussian draw of variance ``DN · max_code / full_well_e +
+    read_noise_dn²`` (DN²), then rounding and clipping.
+    """
     rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     img = gaussian_blur(np.ascontiguousarray(radiance, dtype=np.float32), sensor.blur_sigma_px)
-    scale = np.float32(sensor.max_code)
-    if sensor.full_well_e is not None and sensor.full_well_e > 0:
-        fw = np.float32(sensor.full_well_e)
-        e = np.clip(img, 0.0, None) * fw
+    img = img * np.float32(sensor.max_code)
+    shot = sensor.full_well_e is not None and sensor.full_well_e > 0
+    if shot or sensor.read_noise_dn > 0:
+        if shot:
+            var = np.clip(img, 0.0, None)
+            var *= np.float32(sensor.max_code / sensor.full_well_e)
+            var += np.float32(sensor.read_noise_dn**2)
+            np.sqrt(var, out=var)
+        else:
+            var = np.float32(sensor.read_noise_dn)
         noise = rng.standard_normal(img.shape, dtype=np.float32)
-        noise *= np.sqrt(e)
-        e += noise
-        img = e * (scale / fw)
-    else:
-        img = img * scale
-    if sensor.read_noise_dn > 0:
-        img += rng.standard_normal(img.shape, dtype=np.float32) * np.float32(sensor.read_noise_dn)
+        noise *= var
+        img += noise
     np.rint(img, out=img)
     np.clip(img, 0, sensor.max_code, out=img)
     return img.astype(dtype_for_bits(sensor.bits))

@@ -1,0 +1,389 @@
+"""Calibration targets rendered through the camera: circle grids and 12-bit ring-coded
+boards (api-v1.md, "Calibrations" and "Coded targets"), on a plate of some thickness,
+in any pose.
+
+Maths
+-----
+A target's pose is that of the plate's *bottom* face (the face it rests on), a
+:class:`~sheetgauge.core.camera.PlanePose` ``X_cam = R X + t``; its pattern lies
+``plate_thickness_mm`` above, on ``pose.raised(plate_thickness_mm)``. Target frame
+(api-v1): origin at the centre of the circle in row 0, column 0 (circle grid) or the
+board's own origin (coded targets), x along the columns, y along the rows.
+
+Each circle (dot, or a coded target's central circle), each ring run of bright sectors
+and the board outline is sampled in the pattern plane (chord ≤ 0.25 px, sagitta ≤ 1e-4
+px), projected with the full camera model and rasterised with exact area coverage
+(:mod:`.raster`), convolved exactly with the PSF and the pixel box. Truth per point: ``center_px`` is the projection of the circle's 3-D
+centre (what calibration must recover), ``ellipse_center_px`` the centre of the
+ellipse fitted to the projected boundary (biased under tilt: the centre of the image
+ellipse is not the image of the centre).
+
+Ring code geometry follows :mod:`sheetgauge.core.targets.codes`: sector ``k`` covers
+polar angles ``[30k, 30(k+1))`` degrees from +x toward +y of the target frame, bright
+when ``code_bits(code)[k]``. That frame must be seen from the front (its z axis pointing
+away from the camera, as ``solvePnP`` returns for a target seen from the printed side);
+a mirrored pose is refused.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import cv2
+import numpy as np
+
+from sheetgauge.core.camera import CameraModel, PlanePose, project_plane_points
+from sheetgauge.core.targets.codes import code_bits, valid_codes
+
+from .raster import blurred_coverage, polygon_coverage, shoelace_area
+from .sensor import Backlight, Sensor, expose, gaussian_blur
+from .truth import Record, fit_ellipse
+
+__all__ = [
+    "CircleGridTarget",
+    "CodedTarget",
+    "CodedBoard",
+    "TargetPointTruth",
+    "TargetTruth",
+    "target_from_dict",
+    "target_pose",
+    "render_target",
+]
+
+_STEP_PX = 0.25
+_SAGITTA_PX = 1e-4
+
+
+@dataclass(frozen=True)
+class CircleGridTarget:
+    """Dark circles on a bright ground (api-v1 ``circle_grid``)."""
+
+    rows: int = 7
+    cols: int = 7
+    pitch_mm: float = 40.0
+    diameter_mm: float = 20.0
+    plate_thickness_mm: float = 0.0
+
+    def centers_mm(self) -> np.ndarray:
+        """(rows·cols, 2) centres, row-major: point ``r·cols + c`` is ``(c·pitch, r·pitch)``."""
+        r, c = np.mgrid[0 : self.rows, 0 : self.cols]
+        return np.column_stack([c.ravel() * self.pitch_mm, r.ravel() * self.pitch_mm]).astype(np.float64)
+
+    @property
+    def center_of_pattern_mm(self) -> tuple[float, float]:
+        return (0.5 * (self.cols - 1) * self.pitch_mm, 0.5 * (self.rows - 1) * self.pitch_mm)
+
+    def to_dict(self) -> dict:
+        return {
+            "type": "circle_grid",
+            "rows": self.rows,
+            "cols": self.cols,
+            "pitch_mm": self.pitch_mm,
+            "diameter_mm": self.diameter_mm,
+            "plate_thickness_mm": self.plate_thickness_mm,
+        }
+
+
+@dataclass(frozen=True)
+class CodedTarget:
+    code: int
+    x_mm: float
+    y_mm: float
+
+
+@dataclass(frozen=True)
+class CodedBoard:
+    """Bright ring-coded targets on a dark board (api-v1 ``coded_targets``). The board is
+    the targets' bounding box grown by ``ring_outer_radius_mm + margin_mm``."""
+
+    targets: tuple[CodedTarget, ...]
+    center_radius_mm: float = 2.5
+    ring_inner_radius_mm: float = 5.0
+    ring_outer_radius_mm: float = 10.0
+    plate_thickness_mm: float = 0.0
+    margin_mm: float = 10.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "targets", tuple(self.targets))
+        if not 0 < self.center_radius_mm < self.ring_inner_radius_mm < self.ring_outer_radius_mm:
+            raise ValueError("need 0 < center_radius < ring_inner_radius < ring_outer_radius")
+
+    @classmethod
+    def grid(cls, rows: int = 5, cols: int = 7, pitch_mm: float = 40.0, codes: Sequence[int] | None = None, **kw) -> "CodedBoard":
+        """A board of ``rows × cols`` targets at ``pitch_mm``, with distinct valid codes."""
+        codes = list(codes) if codes is not None else valid_codes()[: rows * cols]
+        if len(codes) < rows * cols:
+            raise ValueError("not enough codes for the board")
+        t = [CodedTarget(int(codes[r * cols + c]), c * pitch_mm, r * pitch_mm) for r in range(rows) for c in range(cols)]
+        return cls(tuple(t), **kw)
+
+    def centers_mm(self) -> np.ndarray:
+        return np.array([[t.x_mm, t.y_mm] for t in self.targets], dtype=np.float64).reshape(-1, 2)
+
+    @property
+    def center_of_pattern_mm(self) -> tuple[float, float]:
+        c = self.centers_mm()
+        return tuple(0.5 * (c.min(axis=0) + c.max(axis=0)))
+
+    def board_rect_mm(self) -> tuple[float, float, float, float]:
+        c = self.centers_mm()
+        g = self.ring_outer_radius_mm + self.margin_mm
+        return (c[:, 0].min() - g, c[:, 1].min() - g, c[:, 0].max() + g, c[:, 1].max() + g)
+
+    def to_dict(self) -> dict:
+        return {
+            "type": "coded_targets",
+            "plate_thickness_mm": self.plate_thickness_mm,
+            "targets": [{"code": t.code, "x_mm": t.x_mm, "y_mm": t.y_mm} for t in self.targets],
+            "center_radius_mm": self.center_radius_mm,
+            "ring_inner_radius_mm": self.ring_inner_radius_mm,
+            "ring_outer_radius_mm": self.ring_outer_radius_mm,
+        }
+
+
+def target_from_dict(d: dict) -> CircleGridTarget | CodedBoard:
+    """Build a target from api-v1 target JSON."""
+    kind = d.get("type")
+    if kind == "circle_grid":
+        return CircleGridTarget(int(d["rows"]), int(d["cols"]), float(d["pitch_mm"]), float(d["diameter_mm"]),
+                                float(d.get("plate_thickness_mm", 0.0)))
+    if kind == "coded_targets":
+        return CodedBoard(
+            tuple(CodedTarget(int(t["code"]), float(t["x_mm"]), float(t["y_mm"])) for t in d["targets"]),
+            float(d.get("center_radius_mm", 2.5)),
+            float(d.get("ring_inner_radius_mm", 5.0)),
+            float(d.get("ring_outer_radius_mm", 10.0)),
+            float(d.get("plate_thickness_mm", 0.0)),
+        )
+    raise ValueError(f"unknown target type {kind!r}")
+
+
+def _axis_rotation(axis: np.ndarray, angle_rad: float) -> np.ndarray:
+    return cv2.Rodrigues(np.asarray(axis, dtype=np.float64) * angle_rad)[0]
+
+
+def target_pose(
+    plane: PlanePose,
+    target: CircleGridTarget | CodedBoard,
+    *,
+    center_xy_mm: Sequence[float] = (0.0, 0.0),
+    rotation_deg: float = 0.0,
+    tilt_deg: float = 0.0,
+    tilt_axis_deg: float = 0.0,
+    lift_mm: float = 0.0,
+) -> PlanePose:
+    """Pose of a target's plate bottom: the pattern's centre over plane point
+    ``center_xy_mm``, lifted ``lift_mm`` above the plane, turned ``rotation_deg`` about
+    the plane normal and tilted by ``tilt_deg`` about an in-plane axis at
+    ``tilt_axis_deg`` from the plane's x axis (through the pattern centre).
+
+    ``lift_mm = 0, tilt_deg = 0`` is the target lying flat on the measurement plane.
+    """
+    cx, cy = target.center_of_pattern_mm
+    pivot = np.array([cx, cy, 0.0])
+    a = math.radians(tilt_axis_deg)
+    R_local = _axis_rotation(np.array([math.cos(a), math.sin(a), 0.0]), math.radians(tilt_deg)) @ _axis_rotation(
+        np.array([0.0, 0.0, 1.0]), math.radians(rotation_deg)
+    )
+    R = plane.R @ R_local
+    origin = plane.to_camera(np.asarray(center_xy_mm, dtype=np.float64)[None, :], lift_mm)[0]
+    t = origin - R @ pivot
+    return PlanePose.from_matrix(R, t)
+
+
+@dataclass(frozen=True)
+class TargetPointTruth(Record):
+    """One target point: ``index`` in the target's point order (row-major grid, or board
+    order), ``row``/``col`` (grid) or ``code`` (coded, else -1)."""
+
+    index: int
+    row: int
+    col: int
+    code: int
+    xy_mm: tuple[float, float]
+    center_px: tuple[float, float]
+    ellipse_center_px: tuple[float, float]
+    in_image: bool
+
+
+@dataclass(frozen=True)
+class TargetTruth(Record):
+    target: dict
+    plate_rvec: tuple[float, float, float]
+    plate_tvec: tuple[float, float, float]
+    pattern_rvec: tuple[float, float, float]
+    pattern_tvec: tuple[float, float, float]
+    tilt_deg: float
+    image_size: tuple[int, int]
+    camera_matrix: tuple[tuple[float, float, float], ...]
+    dist_coeffs: tuple[float, ...]
+    points: tuple[TargetPointTruth, ...]
+    sensor: dict
+    seed: int | None = None
+
+    def centers_px(self) -> np.ndarray:
+        return np.array([p.center_px for p in self.points]).reshape(-1, 2)
+
+    def ellipse_centers_px(self) -> np.ndarray:
+        return np.array([p.ellipse_center_px for p in self.points]).reshape(-1, 2)
+
+
+def _circle_poly(c: np.ndarray, r: float, step_mm: float, sag_mm: float, ccw: bool = True) -> np.ndarray:
+    chord = min(step_mm, math.sqrt(8.0 * r * sag_mm))
+    n = max(16, int(math.ceil(2 * math.pi * r / chord)))
+    t = np.arange(n) * (2 * math.pi / n)
+    if not ccw:
+        t = -t
+    return np.column_stack([c[0] + r * np.cos(t), c[1] + r * np.sin(t)])
+
+
+def _annular_sector(c: np.ndarray, r_in: float, r_out: float, a0: float, a1: float, step_mm: float, sag_mm: float) -> np.ndarray:
+    """Counter-clockwise (target frame) boundary of the sector a0 -> a1 (a1 > a0)."""
+    def arc(r, s, e):
+        chord = min(step_mm, math.sqrt(8.0 * r * sag_mm))
+        n = max(4, int(math.ceil(abs(e - s) * r / chord)))
+        t = s + (e - s) * np.arange(n + 1) / n
+        return np.column_stack([c[0] + r * np.cos(t), c[1] + r * np.sin(t)])
+
+    def radial(a, r0, r1):
+        n = max(2, int(math.ceil(abs(r1 - r0) / step_mm)))
+        rr = r0 + (r1 - r0) * np.arange(1, n) / n
+        return np.column_stack([c[0] + rr * math.cos(a), c[1] + rr * math.sin(a)])
+
+    return np.concatenate([arc(r_out, a0, a1), radial(a1, r_out, r_in), arc(r_in, a1, a0), radial(a0, r_in, r_out)])
+
+
+def _bright_runs(bits: Sequence[bool]) -> list[tuple[int, int]]:
+    """Circular runs of bright sectors as (first, length)."""
+    n = len(bits)
+    if all(bits):
+        return [(0, n)]
+    runs = []
+    for k in range(n):
+        if bits[k] and not bits[k - 1]:
+            m = 0
+            while bits[(k + m) % n]:
+                m += 1
+            runs.append((k, m))
+    return runs
+
+
+def render_target(
+    camera: CameraModel,
+    target: CircleGridTarget | CodedBoard | dict,
+    pose: PlanePose,
+    *,
+    sensor: Sensor = Sensor(),
+    backlight: Backlight = Backlight(),
+    dot_grey: float = 0.08,
+    board_grey: float = 0.05,
+    feature_grey: float = 0.85,
+    background_grey: float = 0.02,
+    seed: int | None = None,
+) -> tuple[np.ndarray, TargetTruth]:
+    """Render a target whose plate bottom has pose ``pose`` (see :func:`target_pose`).
+
+    Circle grid: dark dots (``dot_grey``) on the backlight. Coded board: bright
+    features (``feature_grey``) on a dark board (``board_grey``), ``background_grey``
+    around the board.
+    """
+    if isinstance(target, dict):
+        target = target_from_dict(target)
+    shape = (camera.image_size[1], camera.image_size[0])
+    pattern = pose.raised(target.plate_thickness_mm) if target.plate_thickness_mm else pose
+    depth = float(np.linalg.norm(pattern.to_camera(np.array([target.center_of_pattern_mm]), 0.0)[0]))
+    gsd = depth / max(camera.fx, camera.fy)
+    step, sag = _STEP_PX * gsd, _SAGITTA_PX * gsd
+    proj = lambda xy: project_plane_points(camera, pattern, xy, 0.0)  # noqa: E731
+    centers = target.centers_mm()
+    W, H = camera.image_size
+
+    sigma = sensor.blur_sigma_px
+
+    def cover(polys, sign):
+        """Coverage with the PSF and pixel box (exact for sigma >= 0.3 px)."""
+        if sigma >= 0.3:
+            cov = blurred_coverage(polys, shape, sigma)
+            cov *= sign
+        else:
+            cov = polygon_coverage(polys, shape)
+            cov *= sign
+            np.clip(cov, 0, 1, out=cov)
+            if sigma > 0:
+                cov = gaussian_blur(cov.astype(np.float32), sigma).astype(np.float64)
+        return np.clip(cov, 0.0, 1.0, out=cov)
+
+    ellipse_r = target.diameter_mm / 2 if isinstance(target, CircleGridTarget) else target.center_radius_mm
+    points = []
+    for i, c in enumerate(centers):
+        ring = _circle_poly(c, ellipse_r, 5 * gsd, 1e-3 * gsd)
+        ec = fit_ellipse(proj(ring))[0]
+        cp = proj(c[None, :])[0]
+        inside = bool(-0.5 <= cp[0] <= W - 0.5 and -0.5 <= cp[1] <= H - 0.5)
+        if isinstance(target, CircleGridTarget):
+            row, col, code = i // target.cols, i % target.cols, -1
+        else:
+            row, col, code = -1, -1, target.targets[i].code
+        points.append(TargetPointTruth(i, row, col, code, (float(c[0]), float(c[1])), (float(cp[0]), float(cp[1])), ec, inside))
+
+    if isinstance(target, CircleGridTarget):
+        polys = [proj(_circle_poly(c, target.diameter_mm / 2, step, sag)) for c in centers]
+        sign = 1.0 if shoelace_area(polys[0]) > 0 else -1.0
+        cov = cover(polys, sign)
+        radiance = backlight.field(shape)
+        c32 = cov.astype(np.float32)
+        radiance *= 1.0 - c32
+        radiance += np.float32(dot_grey) * c32
+    else:
+        if pattern.up_sign > 0:
+            raise ValueError("coded board seen mirrored: its frame's z axis must point away from the camera")
+        x0, y0, x1, y1 = target.board_rect_mm()
+        n = lambda a, b: max(2, int(math.ceil(abs(b - a) / step)))  # noqa: E731
+        edges = [
+            np.column_stack([np.linspace(x0, x1, n(x0, x1), endpoint=False), np.full(n(x0, x1), y0)]),
+            np.column_stack([np.full(n(y0, y1), x1), np.linspace(y0, y1, n(y0, y1), endpoint=False)]),
+            np.column_stack([np.linspace(x1, x0, n(x0, x1), endpoint=False), np.full(n(x0, x1), y1)]),
+            np.column_stack([np.full(n(y0, y1), x0), np.linspace(y1, y0, n(y0, y1), endpoint=False)]),
+        ]
+        board = proj(np.concatenate(edges))  # counter-clockwise in the target frame
+        sign = 1.0 if shoelace_area(board) > 0 else -1.0
+        feats = []
+        sector = 2 * math.pi / 12
+        for t in target.targets:
+            c = np.array([t.x_mm, t.y_mm])
+            feats.append(proj(_circle_poly(c, target.center_radius_mm, step, sag)))
+            bits = code_bits(t.code)
+            for k0, m in _bright_runs(bits):
+                if m == 12:
+                    feats.append(proj(_circle_poly(c, target.ring_outer_radius_mm, step, sag)))
+                    feats.append(proj(_circle_poly(c, target.ring_inner_radius_mm, step, sag, ccw=False)))
+                else:
+                    feats.append(proj(_annular_sector(c, target.ring_inner_radius_mm, target.ring_outer_radius_mm,
+                                                      k0 * sector, (k0 + m) * sector, step, sag)))
+        cb = cover([board], sign)
+        cf = cover(feats, sign)
+        np.minimum(cf, cb, out=cf)
+        cb32, cf32 = cb.astype(np.float32), cf.astype(np.float32)
+        radiance = np.float32(background_grey) * (1.0 - cb32)
+        radiance += np.float32(board_grey) * (cb32 - cf32)
+        radiance += np.float32(feature_grey) * cf32
+    image = expose(radiance, Sensor(sensor.bits, 0.0, sensor.read_noise_dn, sensor.full_well_e), seed)
+    # tilt: angle between the pattern normal and the measurement-plane-free camera axis
+    tilt = math.degrees(math.acos(min(1.0, abs(float(pattern.R[2, 2])))))
+    truth = TargetTruth(
+        target=target.to_dict(),
+        plate_rvec=tuple(float(v) for v in pose.rvec),
+        plate_tvec=tuple(float(v) for v in pose.tvec),
+        pattern_rvec=tuple(float(v) for v in pattern.rvec),
+        pattern_tvec=tuple(float(v) for v in pattern.tvec),
+        tilt_deg=tilt,
+        image_size=camera.image_size,
+        camera_matrix=tuple(tuple(float(v) for v in row) for row in camera.camera_matrix),
+        dist_coeffs=tuple(float(v) for v in camera.dist_coeffs),
+        points=tuple(points),
+        sensor=sensor.to_dict(),
+        seed=seed,
+    )
+    return image, truth
