@@ -128,3 +128,112 @@ def refine_along_normals(
     contrast = prof[:, -1] - prof[:, 0]
     ok &= contrast > 0
     return xy + pos[:, None] * nrm, ok, contrast
+
+
+def _phi(z):
+    return np.exp(-0.5 * z * z) / np.sqrt(2 * np.pi)
+
+
+def _Phi(z):
+    from scipy.special import ndtr
+
+    return ndtr(z)
+
+
+def _G(z):
+    return z * _Phi(z) + _phi(z)
+
+
+def _G2(z):
+    return 0.5 * ((z * z + 1) * _Phi(z) + z * _phi(z))
+
+
+def _step_profile(d, s, wa, wb):
+    """Unit step seen through a Gaussian PSF (sigma ``s``) and a square pixel whose
+    footprint across the edge is the convolution of boxes of widths ``wa = |n_x|`` and
+    ``wb = |n_y|``. Returns (value, d value / d d, d value / d s)."""
+    ha, hb = wa / 2, wb / 2
+    k = 1.0 / (wa * wb)
+    val = np.zeros(np.broadcast(d, s, wa).shape)
+    dd = np.zeros_like(val)
+    ds = np.zeros_like(val)
+    for sa, sb, sg in ((1, 1, 1.0), (1, -1, -1.0), (-1, 1, -1.0), (-1, -1, 1.0)):
+        z = (d + sa * ha + sb * hb) / s
+        g2, g = _G2(z), _G(z)
+        val += sg * g2
+        dd += sg * g
+        ds += sg * (2 * g2 - z * g)
+    return k * s * s * val, k * s * dd, k * s * ds
+
+
+def refine_edge_model(
+    img: np.ndarray,
+    xy: np.ndarray,
+    normals: np.ndarray,
+    *,
+    half_px: float = 3.5,
+    tangent_half_px: float = 1.0,
+    sigma0_px: float = 1.0,
+    iterations: int = 10,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Edge location by fitting the blurred-step model to the raw pixels around each
+    point, all points at once (no interpolation, so no pixel-locking).
+
+    The profile across a straight edge blurred by a Gaussian PSF is the integral of the
+    Gaussian of paper 001, eq. 1, ``a + b Φ((d − δ)/s)``, here further integrated over
+    the square pixel's footprint across the edge (exact for a straight edge, so the
+    position has no pixel-phase bias); ``d`` is the pixel centre's signed distance along
+    the normal (dark -> bright) from the start point.
+    Fitting it to the pixels within ``tangent_half_px`` of the normal line (Gauss–Newton
+    on ``a, b, δ, s``) locates the edge at ``δ`` without differentiating the noise.
+
+    Returns ``(xy_refined, ok, contrast b, sigma s)``.
+    """
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    nrm = np.asarray(normals, dtype=np.float64).reshape(-1, 2)
+    n = len(xy)
+    if n == 0:
+        return xy.copy(), np.zeros(0, bool), np.zeros(0), np.zeros(0)
+    h, w = img.shape
+    W = int(np.ceil(half_px + tangent_half_px)) + 1
+    o = np.arange(-W, W + 1)
+    ox, oy = np.meshgrid(o, o)
+    ox, oy = ox.ravel(), oy.ravel()
+    base = np.rint(xy).astype(np.int64)
+    px = base[:, 0:1] + ox[None]
+    py = base[:, 1:2] + oy[None]
+    inb = (px >= 0) & (px < w) & (py >= 0) & (py < h)
+    vals = img[np.clip(py, 0, h - 1), np.clip(px, 0, w - 1)].astype(np.float64)
+    rx = px - xy[:, 0:1]
+    ry = py - xy[:, 1:2]
+    d = rx * nrm[:, 0:1] + ry * nrm[:, 1:2]
+    tt = -rx * nrm[:, 1:2] + ry * nrm[:, 0:1]
+    m = inb & (np.abs(d) <= half_px) & (np.abs(tt) <= tangent_half_px)
+    mw = m.astype(np.float64)
+    cnt = mw.sum(1)
+    lo = np.where(m & (d < -1.5), vals, 0).sum(1) / np.maximum((m & (d < -1.5)).sum(1), 1)
+    hi = np.where(m & (d > 1.5), vals, 0).sum(1) / np.maximum((m & (d > 1.5)).sum(1), 1)
+    p = np.column_stack([lo, hi - lo, np.zeros(n), np.full(n, sigma0_px)])
+    wa = np.maximum(np.abs(nrm[:, 0:1]), 0.02)
+    wb = np.maximum(np.abs(nrm[:, 1:2]), 0.02)
+    for _ in range(iterations):
+        a, b, dl, s = p.T
+        Pz, dPd, dPs = _step_profile(d - dl[:, None], s[:, None], wa, wb)
+        r = (vals - (a[:, None] + b[:, None] * Pz)) * mw
+        J = np.stack([mw, Pz * mw, -(b[:, None] * dPd) * mw, (b[:, None] * dPs) * mw], -1)  # (n, K, 4)
+        JtJ = np.einsum("nki,nkj->nij", J, J)
+        JtJ += np.eye(4)[None] * (1e-9 + 1e-6 * np.trace(JtJ, axis1=1, axis2=2)[:, None, None])
+        Jtr = np.einsum("nki,nk->ni", J, r)
+        try:
+            step = np.linalg.solve(JtJ, Jtr[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            break
+        step[:, 2] = np.clip(step[:, 2], -1.0, 1.0)
+        p = p + step
+        p[:, 3] = np.clip(p[:, 3], 0.2, 5.0)
+        if np.max(np.abs(step[:, 2])) < 1e-7:
+            break
+    a, b, dl, s = p.T
+    ok = (cnt >= 8) & (b > 0) & (np.abs(dl) < half_px - 1.0) & np.isfinite(dl) & (s < 4.9) & (s > 0.21)
+    dl = np.where(ok, dl, 0.0)
+    return xy + dl[:, None] * nrm, ok, b, s

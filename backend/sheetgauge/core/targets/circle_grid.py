@@ -43,7 +43,7 @@ from sheetgauge.core.ellipses import (
     fit_ellipse_conic,
     sampson_distance,
 )
-from sheetgauge.core.targets._subpixel import as_float_image, refine_along_normals
+from sheetgauge.core.targets._subpixel import as_float_image, refine_edge_model
 
 __all__ = [
     "CircleGridNotFound",
@@ -174,7 +174,7 @@ def fit_dot_ellipse(
         nrm = conic_normals(e.coeffs, p)  # outward
         if not dark_inside:
             nrm = -nrm
-        q, ok, _ = refine_along_normals(img, p, nrm, half_px=half if it == 0 else min(half, 2.5))
+        q, ok, _, _ = refine_edge_model(img, p, nrm, half_px=half if it == 0 else min(half, 3.0))
         q = q[ok]
         if len(q) < 12:
             raise EllipseFitError("too few sub-pixel edge points on the dot")

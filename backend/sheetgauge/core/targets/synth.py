@@ -1,9 +1,9 @@
 """Exact synthetic images of planar targets, for the targets' self-tests and benchmarks.
 
-Each pixel's grey value is the area fraction of the pixel covered by the pattern,
-computed by supersampling (``ss × ss``) the pixels that straddle an edge, through the
-full camera model of ``core/camera.py`` (pinhole + distortion, any plane pose); then a
-Gaussian optical blur, optional uneven illumination, noise and quantisation. The truth
+Each pixel's grey value is the pattern blurred by a Gaussian PSF and integrated over the
+pixel, computed on an 8× finer grid near edges (see :func:`render_pattern`), through the
+full camera model of ``core/camera.py`` (pinhole + distortion, any plane pose); then
+optional uneven illumination, noise and quantisation. The truth
 (projected centres) comes from :func:`sheetgauge.core.camera.project_plane_points`.
 
 This renderer is deliberately independent of the simulator package (``sheetgauge.sim``)
@@ -125,38 +125,61 @@ def render_pattern(
     illumination: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
     dtype=np.uint8,
     rng: np.random.Generator | None = None,
-    block_rows: int = 256,
+    tile_px: int = 32,
 ) -> np.ndarray:
-    """Render a planar pattern: area coverage by supersampling edge pixels, then blur,
-    illumination (a multiplicative field of ``(u, v)``), Gaussian noise and
-    quantisation to ``dtype`` (float images are returned unquantised)."""
+    """Render a planar pattern seen through the camera.
+
+    Near edges, each pixel is point-sampled ``supersample``² times in the plane, the
+    fine image is blurred by the Gaussian PSF at the fine scale (σ·supersample, well
+    sampled there) and block-averaged: the image is the PSF-blurred scene integrated
+    over each pixel, like paper 001's protocol (render at 8×, blur, downsample 8×).
+    (Blurring the *pixel-integrated* image with a sampled σ ≈ 0.8 px kernel instead
+    is not the same: for a step edge it errs by ~1.6 % of the contrast one pixel from
+    the edge and moves edges by up to 0.02 px depending on their pixel phase.)
+    Pixels farther than the blur's reach from every edge keep their constant value.
+    Then illumination (a multiplicative field of ``(u, v)``), Gaussian noise and
+    quantisation to ``dtype`` (float dtypes are returned unquantised).
+    """
     w, h = camera.image_size
-    cov = np.zeros((h, w), dtype=np.float32)
-    u = np.arange(w, dtype=np.float64)
     ss = int(supersample)
+    uu, vv = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    M = pixels_to_plane(camera, plane, np.stack([uu, vv], -1))  # (h, w, 2) mm
+    del uu, vv
+    val = inside(M).astype(np.uint8)
+    reach = int(np.ceil(4 * blur_sigma_px)) + 2
+    k = np.ones((3, 3), np.uint8)
+    edge = cv2.dilate(val, k) != cv2.erode(val, k)
+    near = cv2.dilate(edge.astype(np.uint8), np.ones((2 * reach + 1, 2 * reach + 1), np.uint8)) > 0
+    cov = val.astype(np.float32)
+    # local affine map of each pixel (central differences of the exact map)
+    Ju = np.gradient(M, axis=1)
+    Jv = np.gradient(M, axis=0)
     offs = (np.arange(ss) + 0.5) / ss - 0.5
-    ou, ov = np.meshgrid(offs, offs)
-    ou, ov = ou.ravel(), ov.ravel()
-    for r0 in range(0, h, block_rows):
-        # one row of margin on each side for the edge test
-        ra, rb = max(0, r0 - 1), min(h, r0 + block_rows + 1)
-        vv, uu = np.meshgrid(np.arange(ra, rb, dtype=np.float64), u, indexing="ij")
-        xy = pixels_to_plane(camera, plane, np.stack([uu, vv], -1))
-        val = inside(xy).astype(np.uint8)
-        k = np.ones((3, 3), np.uint8)
-        edge = cv2.dilate(val, k) != cv2.erode(val, k)
-        c = val.astype(np.float32)
-        ii, jj = np.nonzero(edge)
-        if len(ii):
-            su = jj[:, None] + ou[None, :]
-            sv = (ii + ra)[:, None] + ov[None, :]
-            sxy = pixels_to_plane(camera, plane, np.stack([su, sv], -1))
-            c[ii, jj] = inside(sxy).mean(axis=1)
-        lo, hi = r0 - ra, r0 - ra + min(block_rows, h - r0)
-        cov[r0 : r0 + (hi - lo)] = c[lo:hi]
-    img = ground_grey + (pattern_grey - ground_grey) * cov
-    if blur_sigma_px > 0:
-        img = cv2.GaussianBlur(img, (0, 0), blur_sigma_px, borderType=cv2.BORDER_REFLECT)
+    T = int(tile_px)
+    for ty in range(0, h, T):
+        for tx in range(0, w, T):
+            if not near[ty : ty + T, tx : tx + T].any():
+                continue
+            y0, y1 = max(0, ty - reach), min(h, ty + T + reach)
+            x0, x1 = max(0, tx - reach), min(w, tx + T + reach)
+            m = M[y0:y1, x0:x1]
+            ju = Ju[y0:y1, x0:x1]
+            jv = Jv[y0:y1, x0:x1]
+            # fine grid: (rows, ss, cols, ss, 2)
+            fine = (
+                m[:, None, :, None, :]
+                + offs[None, None, None, :, None] * ju[:, None, :, None, :]
+                + offs[None, :, None, None, None] * jv[:, None, :, None, :]
+            )
+            hr, wr = y1 - y0, x1 - x0
+            f = inside(fine.reshape(hr * ss, wr * ss, 2)).astype(np.float32)
+            if blur_sigma_px > 0:
+                f = cv2.GaussianBlur(f, (0, 0), blur_sigma_px * ss, borderType=cv2.BORDER_REPLICATE)
+            c = f.reshape(hr, ss, wr, ss).mean(axis=(1, 3))
+            cy0, cx0 = ty - y0, tx - x0
+            th, tw = min(T, h - ty), min(T, w - tx)
+            cov[ty : ty + th, tx : tx + tw] = c[cy0 : cy0 + th, cx0 : cx0 + tw]
+    img = (ground_grey + (pattern_grey - ground_grey) * cov).astype(np.float32)
     if illumination is not None:
         vv, uu = np.mgrid[0:h, 0:w]
         img = img * illumination(uu.astype(np.float32), vv.astype(np.float32)).astype(np.float32)

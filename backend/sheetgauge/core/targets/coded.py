@@ -1,0 +1,527 @@
+"""12-bit ring-coded targets (paper 001): detection, decoding, and two centres.
+
+A target is a bright central circle and, around it, a ring of 12 sectors (bit 1 bright)
+on a dark ground; the code convention is in :mod:`codes`. For each target the detector
+gives
+
+* ``ellipse_center_px``: the centre of the Halir–Flusser ellipse fitted to the central
+  circle's sub-pixel edge (biased under tilt: the ellipse centre is not the projected
+  circle centre), and
+* ``center_px``: paper 001's centre from the ring's *radial edges*. Straight lines
+  through the circle's centre stay straight lines through its image, so the image of
+  the centre is the common point of the radial edges' images, free of the ellipse bias.
+
+Radial-edge centre (paper 001, sec. 2)
+--------------------------------------
+1. *Segmentation by a rotating line*: for each connected bright run of the ring, the
+   line through the ellipse centre and the run's centroid is turned about the centre in
+   both directions in fixed steps up to 180°; on each side the angle at which the most
+   contour points of the run lie within a distance threshold of the line gives one
+   radial edge (its points, then a straight-line refit to them).
+2. *Gaussian sub-pixel location* (eq. 1) of each radial edge along its normal, on
+   samples spaced 0.5 px along the edge, away from the corners where it meets the arcs.
+3. *Centre through the parameter space*: each pair of sub-pixel points of one edge is
+   a line, i.e. a point ``(θ, ρ)`` of the Hough space (the intersection of the two
+   points' sinusoids ``ρ = x cos θ + y sin θ``); the lines through the centre
+   ``(x0, y0)`` lie on the sinusoid ``ρ = x0 cos θ + y0 sin θ``, which is fitted to those
+   intersection points with RANSAC (eq. 2 for the number of draws), then refined on the
+   inliers. A last step (beyond the paper) refines the centre as the common point of
+   the pencil of radial lines by least squares on the edge points themselves, which is
+   the maximum-likelihood estimate for independent edge-point errors.
+
+Decoding samples the ring in the central ellipse's affine frame, finds the 30° sector
+phase from the bright/dark transitions, and reads each sector by majority; once the
+radial centre is known it is re-read in the exact projective frame (the polar of the
+centre w.r.t. the central conic is the vanishing line of the target's plane). A target
+whose transitions do not sit on the 30° grid, whose sectors are not clean, or whose
+code is not valid is rejected, never guessed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from sheetgauge.core.ellipses import (
+    Ellipse,
+    EllipseFitError,
+    conic_matrix,
+    ellipse_affine_frame,
+    fit_ellipse,
+)
+from sheetgauge.core.targets._subpixel import as_float_image, refine_edge_model, sample_image
+from sheetgauge.core.targets.circle_grid import fit_dot_ellipse
+from sheetgauge.core.targets.codes import N_BITS, bright_runs, canonical_code, is_valid_code
+
+__all__ = ["CodedTarget", "detect_coded_targets", "radial_center"]
+
+_SECTOR = 2 * np.pi / N_BITS
+
+
+@dataclass(frozen=True)
+class CodedTarget:
+    """A decoded ring-coded target."""
+
+    code: int
+    center_px: tuple[float, float]
+    ellipse_center_px: tuple[float, float]
+    method: str  # "radial" (paper 001 radial edges) or "ellipse" (fallback)
+    ellipse: Ellipse = field(repr=False)
+    n_radial_edges: int = 0
+    radial_residual_px: float = float("nan")
+    contrast: float = 0.0
+    bits: tuple[bool, ...] = field(default=(), repr=False)
+
+    def to_dict(self) -> dict:
+        return {
+            "code": int(self.code),
+            "center_px": [float(self.center_px[0]), float(self.center_px[1])],
+            "ellipse_center_px": [float(self.ellipse_center_px[0]), float(self.ellipse_center_px[1])],
+            "method": self.method,
+            "n_radial_edges": int(self.n_radial_edges),
+            "radial_residual_px": None if not np.isfinite(self.radial_residual_px) else float(self.radial_residual_px),
+            "contrast": float(self.contrast),
+        }
+
+
+# ------------------------------------------------------------------------------------
+# bright mask
+
+
+def _bright_mask(img: np.ndarray, window_px: float | None) -> tuple[np.ndarray, float]:
+    h, w = img.shape
+    scale = 4 if min(h, w) >= 1200 else (2 if min(h, w) >= 400 else 1)
+    small = cv2.resize(img, (w // scale, h // scale), interpolation=cv2.INTER_AREA) if scale > 1 else img
+    win = window_px if window_px else min(h, w) / 5.0
+    k = int(max(5, win / scale)) | 1
+    ker = cv2.getStructuringElement(cv2.MORPH_RECT, (k, k))
+    lo = cv2.erode(small, ker)
+    hi = cv2.dilate(small, ker)
+    lo = cv2.blur(lo, (k, k))
+    hi = cv2.blur(hi, (k, k))
+    if scale > 1:
+        lo = cv2.resize(lo, (w, h), interpolation=cv2.INTER_LINEAR)
+        hi = cv2.resize(hi, (w, h), interpolation=cv2.INTER_LINEAR)
+    full = float(np.percentile(img, 99.5) - np.percentile(img, 0.5))
+    mid = (lo + hi) / 2
+    mask = (img > mid) & ((hi - lo) > 0.25 * full)
+    return mask.astype(np.uint8), full
+
+
+# ------------------------------------------------------------------------------------
+# decoding
+
+
+@dataclass(frozen=True)
+class _Decoded:
+    bits: tuple[bool, ...]  # b0..b11 from the frame's sector 0 (phase ``phase``)
+    phase: float  # frame angle of the boundary before sector 0
+    contrast: float
+    dark: float
+    bright: float
+
+
+def _decode(
+    img: np.ndarray,
+    to_image,
+    ri: float,
+    ro: float,
+    min_contrast: float,
+    phase_tol_deg: float = 7.0,
+    agree: float = 0.9,
+) -> _Decoded | str:
+    """Read the ring through ``to_image(rho, t) -> (N, 2) px`` (rho = 1 at the central
+    circle's rim, t the frame angle, increasing clockwise on screen). Returns the bits or
+    the reason for rejecting."""
+    h, w = img.shape
+    nt = 720
+    t = np.arange(nt) * (2 * np.pi / nt)
+    rhos = ri + (ro - ri) * np.array([0.3, 0.5, 0.7])
+    ring_px = np.stack([to_image(np.full(nt, r), t) for r in rhos])  # (3, nt, 2)
+    outer_px = to_image(np.full(nt, ro), t)
+    if (
+        np.any(outer_px < 1.0)
+        or np.any(outer_px[:, 0] > w - 2.0)
+        or np.any(outer_px[:, 1] > h - 2.0)
+    ):
+        return "ring not entirely inside the image"
+    ring = sample_image(img, ring_px)  # (3, nt)
+    disc = sample_image(img, to_image(np.full(90, 0.5), t[::8]))
+    gap = sample_image(img, to_image(np.full(180, (1 + ri) / 2), t[::4]))
+    bright = float(np.median(disc))
+    dark = float(np.median(gap))
+    contrast = bright - dark
+    if contrast < min_contrast:
+        return f"contrast {contrast:.1f} grey levels below {min_contrast:.1f}"
+    if np.percentile(gap, 95) > dark + 0.5 * contrast:
+        return "the gap between the central circle and the ring is not dark"
+    mid = (bright + dark) / 2
+    b = ring[1] > mid
+    if b.all() or not b.any():
+        return "the ring has no bright/dark transitions"
+    trans = np.nonzero(b != np.roll(b, 1))[0]
+    # transition angle: half-way between the two samples
+    ta = (trans - 0.5) * (2 * np.pi / nt)
+    z = np.exp(1j * N_BITS * ta).mean()
+    if abs(z) < 0.5:
+        return "ring transitions are not on a 30-degree sector grid"
+    phase = np.angle(z) / N_BITS
+    dev = np.angle(np.exp(1j * N_BITS * (ta - phase))) / N_BITS
+    if np.max(np.abs(dev)) > np.radians(phase_tol_deg):
+        return f"a ring transition is {np.degrees(np.max(np.abs(dev))):.1f} deg off the sector grid"
+    # read sectors at their centres, +-10 deg, on the three radii
+    bits = []
+    for k in range(N_BITS):
+        c = phase + (k + 0.5) * _SECTOR
+        d = np.abs(np.angle(np.exp(1j * (t - c))))
+        sel = d < np.radians(10)
+        v = ring[:, sel] > mid
+        f = v.mean()
+        if agree > f > 1 - agree:
+            return f"sector {k} is neither clearly bright nor dark ({f:.0%} bright samples)"
+        bits.append(bool(f >= 0.5))
+    return _Decoded(bits=tuple(bits), phase=float(phase), contrast=contrast, dark=dark, bright=bright)
+
+
+def _affine_map(e: Ellipse):
+    E = ellipse_affine_frame(e)
+    c = e.center
+
+    def to_image(rho, t):
+        u = np.stack([rho * np.cos(t), rho * np.sin(t)], -1)
+        return c + u @ E.T
+
+    return to_image
+
+
+def _projective_map(e: Ellipse, p: np.ndarray):
+    """Map (rho, t) of the rectified target frame (central circle = unit circle, centre
+    at ``p``) to the image, using the vanishing line = polar of ``p`` w.r.t. the conic."""
+    Q = conic_matrix(e.coeffs)
+    # coordinates centred at p
+    Tp = np.array([[1, 0, p[0]], [0, 1, p[1]], [0, 0, 1.0]])
+    Qc = Tp.T @ Q @ Tp
+    line = Qc @ np.array([0, 0, 1.0])  # polar of the origin (= p)
+    if abs(line[2]) < 1e-300:
+        return None
+    line = line / line[2]
+    T = np.array([[1, 0, 0], [0, 1, 0], [line[0], line[1], 1.0]])
+    Ti = np.linalg.inv(T)
+    Q1 = Ti.T @ Qc @ Ti  # centred at the origin now: Q1[:2, 2] ~ 0
+    M = Q1[:2, :2]
+    f = -Q1[2, 2]
+    if f == 0:
+        return None
+    M = M / f
+    ev, V = np.linalg.eigh(M)
+    if np.any(ev <= 0):
+        return None
+    S = V @ np.diag(np.sqrt(ev)) @ V.T  # x_rect = S x1
+    Si = np.linalg.inv(S)
+    A = Tp @ Ti  # homogeneous: rectified-unnormalised x1 -> image
+
+    def to_image(rho, t):
+        x1 = np.stack([rho * np.cos(t), rho * np.sin(t)], -1) @ Si.T
+        X = np.column_stack([x1, np.ones(len(x1))]) @ A.T
+        return X[:, :2] / X[:, 2:3]
+
+    return to_image
+
+
+# ------------------------------------------------------------------------------------
+# radial edges
+
+
+def _rotating_line_edges(contour: np.ndarray, c: np.ndarray, thr: float, step_deg: float = 0.5):
+    """Paper 001, sec. 2 step 1: the two radial edges of one bright run."""
+    q = contour - c
+    cen = q.mean(0)
+    psi0 = np.arctan2(cen[1], cen[0])
+    d = np.radians(np.arange(step_deg, 180.0 + 1e-9, step_deg))
+    out = []
+    for sgn in (1.0, -1.0):
+        psi = psi0 + sgn * d  # (K,)
+        cs, sn = np.cos(psi), np.sin(psi)
+        along = q[:, 0][None] * cs[:, None] + q[:, 1][None] * sn[:, None]
+        dist = np.abs(-q[:, 0][None] * sn[:, None] + q[:, 1][None] * cs[:, None])
+        near = (dist < thr) & (along > 0)
+        cnt = near.sum(1)
+        k = int(np.argmax(cnt))
+        if cnt[k] < 4:
+            return None
+        out.append((float(psi[k]), q[near[k]] + c))
+    return out
+
+
+def _fit_line(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    m = pts.mean(0)
+    _, _, vt = np.linalg.svd(pts - m)
+    return m, vt[0]
+
+
+def _pencil_fit(points: list[np.ndarray], c0: np.ndarray, iters: int = 50) -> tuple[np.ndarray, float, np.ndarray]:
+    """Common point ``c`` of a pencil of lines fitted to the lines' points: Gauss–Newton
+    on ``(c, θ_1 … θ_J)`` minimising the squared point-to-line distances, each line
+    ``j`` constrained through ``c`` with normal ``n_j = (−sin θ_j, cos θ_j)``."""
+    c = c0.astype(np.float64).copy()
+    th = []
+    for P in points:
+        q = P - c
+        _, V = np.linalg.eigh(q.T @ q)
+        d = V[:, 1]
+        th.append(np.arctan2(d[1], d[0]))
+    th = np.array(th)
+    lab = np.concatenate([np.full(len(P), j) for j, P in enumerate(points)])
+    X = np.concatenate(points)
+    J = len(points)
+    for _ in range(iters):
+        n = np.column_stack([-np.sin(th), np.cos(th)])[lab]
+        dvec = np.column_stack([np.cos(th), np.sin(th)])[lab]
+        q = X - c
+        r = (q * n).sum(1)
+        A = np.zeros((len(X), 2 + J))
+        A[:, :2] = -n
+        A[np.arange(len(X)), 2 + lab] = -(q * dvec).sum(1)
+        step = np.linalg.lstsq(A, -r, rcond=None)[0]
+        c = c + step[:2]
+        th = th + step[2:]
+        if np.max(np.abs(step[:2])) < 1e-10:
+            break
+    n = np.column_stack([-np.sin(th), np.cos(th)])
+    res = ((X - c) * n[lab]).sum(1)
+    return c, float(np.sqrt(np.mean(res**2))), n
+
+
+def radial_center(
+    edges: list[np.ndarray], c0: np.ndarray, *, rng: np.random.Generator | None = None, tol_px: float = 0.5
+) -> tuple[np.ndarray, float, np.ndarray]:
+    """Centre from radial edge points through the Hough parameter space with RANSAC
+    (paper 001, sec. 2 step 3), then the pencil refinement.
+
+    ``edges`` is one ``(n_j, 2)`` array of sub-pixel points per radial edge. Returns
+    ``(center, rms_point_to_line_px, inlier_edge_mask)``.
+    """
+    rng = rng or np.random.default_rng(12345)
+    th_list, rho_list, lab = [], [], []
+    for j, P in enumerate(edges):
+        n = len(P)
+        if n < 4:
+            continue
+        # order along the edge, pair points at least a third of the edge apart
+        m, dvec = _fit_line(P)
+        s = (P - m) @ dvec
+        P = P[np.argsort(s)]
+        ia, ib = np.triu_indices(n, k=max(1, n // 3))
+        v = P[ib] - P[ia]
+        th = np.arctan2(v[:, 0], -v[:, 1])  # normal angle of the pair line
+        rho = P[ia, 0] * np.cos(th) + P[ia, 1] * np.sin(th)
+        th_list.append(th)
+        rho_list.append(rho)
+        lab.append(np.full(len(th), j))
+    if len(th_list) < 2:
+        raise ValueError("fewer than two usable radial edges")
+    th = np.concatenate(th_list)
+    rho = np.concatenate(rho_list)
+    lab = np.concatenate(lab)
+    A = np.column_stack([np.cos(th), np.sin(th)])
+    # RANSAC on the sinusoid rho = x0 cos th + y0 sin th (eq. 2: p = 0.999, w = 0.5, n = 2)
+    m_iter = int(np.ceil(np.log(1 - 0.999) / np.log(1 - 0.5**2)))
+    best_in, best_c = None, c0
+    labs = np.unique(lab)
+    for _ in range(max(m_iter, 25)):
+        j1, j2 = rng.choice(labs, 2, replace=False)
+        i1 = rng.choice(np.nonzero(lab == j1)[0])
+        i2 = rng.choice(np.nonzero(lab == j2)[0])
+        M = A[[i1, i2]]
+        if abs(np.linalg.det(M)) < 0.2:
+            continue
+        c = np.linalg.solve(M, rho[[i1, i2]])
+        inl = np.abs(A @ c - rho) < tol_px
+        if best_in is None or inl.sum() > best_in.sum():
+            best_in, best_c = inl, c
+    if best_in is None or best_in.sum() < 4:
+        raise ValueError("RANSAC found no consistent centre of the radial edges")
+    c = np.linalg.lstsq(A[best_in], rho[best_in], rcond=None)[0]
+    # edges whose pair lines mostly agree with the centre are inliers
+    ok = np.array([best_in[lab == j].mean() > 0.5 if np.any(lab == j) else False for j in range(len(edges))])
+    if ok.sum() < 2:
+        raise ValueError("fewer than two radial edges pass through a common centre")
+    c, rms, _ = _pencil_fit([edges[j] for j in range(len(edges)) if ok[j]], c)
+    return c, rms, ok
+
+
+def _radial_edges(
+    img: np.ndarray,
+    labels: np.ndarray,
+    e: Ellipse,
+    to_image,
+    ri: float,
+    ro: float,
+    dec: _Decoded,
+    margin_px: float,
+) -> list[np.ndarray]:
+    """Sub-pixel points of every radial edge of a decoded target."""
+    # the ring's bright runs are connected components: find their labels
+    t = np.arange(720) * (2 * np.pi / 720)
+    mid_px = to_image(np.full(720, (ri + ro) / 2), t)
+    ij = np.rint(mid_px).astype(int)
+    lv = labels[ij[:, 1], ij[:, 0]]
+    comps = [int(v) for v in np.unique(lv) if v > 0]
+    runs = bright_runs(dec.bits)
+    if len(comps) != runs:
+        return []
+    c = e.center
+    scale = np.sqrt(e.a * e.b)  # px per unit rho (rough)
+    thr = max(1.2, 0.04 * scale * ri)
+    edges: list[np.ndarray] = []
+    for comp in comps:
+        ys, xs = np.nonzero(labels == comp)
+        x0, y0 = xs.min(), ys.min()
+        sub = (labels[y0 : ys.max() + 1, x0 : xs.max() + 1] == comp).astype(np.uint8)
+        cnts, _ = cv2.findContours(np.pad(sub, 1), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        if not cnts:
+            return []
+        cont = max(cnts, key=len).reshape(-1, 2).astype(np.float64) + [x0 - 1, y0 - 1]
+        res = _rotating_line_edges(cont, c, thr)
+        if res is None:
+            return []
+        comp_centroid = np.array([xs.mean(), ys.mean()])
+        for psi, pts in res:
+            # straight-line refit, reselect contour points near it, within the ring and
+            # on the ray's side of the centre (the opposite boundary may be collinear)
+            m, d = _fit_line(pts)
+            ray = np.array([np.cos(psi), np.sin(psi)])
+            for _ in range(2):
+                dist = np.abs((cont - m) @ np.array([-d[1], d[0]]))
+                r = np.linalg.norm(cont - c, axis=1)
+                sel = (dist < 1.5) & (r > scale * ri * 0.95) & (r < scale * ro * 1.05) & ((cont - c) @ ray > 0)
+                if sel.sum() < 4:
+                    return []
+                m, d = _fit_line(cont[sel])
+            # orient d outward
+            if (m - c) @ d < 0:
+                d = -d
+            s = (cont[sel] - m) @ d
+            s0, s1 = s.min() + margin_px, s.max() - margin_px
+            if s1 - s0 < 2.0:
+                return []
+            ss = np.arange(s0, s1 + 1e-9, 0.5)
+            base = m + ss[:, None] * d
+            nrm = np.array([-d[1], d[0]])
+            if (comp_centroid - m) @ nrm < 0:  # normal toward the bright run
+                nrm = -nrm
+            q, ok, _, _ = refine_edge_model(img, base, np.repeat(nrm[None], len(base), 0), half_px=2.75)
+            q = q[ok]
+            if len(q) < 4:
+                return []
+            # drop gross outliers from the fitted line
+            m2, d2 = _fit_line(q)
+            r2 = (q - m2) @ np.array([-d2[1], d2[0]])
+            mad = 1.4826 * np.median(np.abs(r2 - np.median(r2))) + 1e-4
+            q = q[np.abs(r2 - np.median(r2)) < max(4 * mad, 0.1)]
+            edges.append(q)
+    return edges
+
+
+# ------------------------------------------------------------------------------------
+# detection
+
+
+def detect_coded_targets(
+    image: np.ndarray,
+    *,
+    ring_inner_ratio: float = 2.0,
+    ring_outer_ratio: float = 4.0,
+    min_center_radius_px: float = 3.0,
+    min_contrast: float | None = None,
+    window_px: float | None = None,
+    radial: bool = True,
+) -> list[CodedTarget]:
+    """Detect and decode every ring-coded target (bright on dark) in an image.
+
+    ``ring_inner_ratio`` and ``ring_outer_ratio`` are the ring radii over the central
+    circle's radius (api-v1's ``ring_inner_radius_mm / center_radius_mm`` …; paper 001
+    uses 1:2:4). Targets that do not decode cleanly are left out. ``center_px`` is the
+    radial-edge centre (``method = "radial"``) where it could be computed, else the
+    central ellipse's centre (``method = "ellipse"``).
+    """
+    ri, ro = float(ring_inner_ratio), float(ring_outer_ratio)
+    if not 1.0 < ri < ro:
+        raise ValueError(f"need 1 < ring_inner_ratio < ring_outer_ratio, got {ri}, {ro}")
+    img = as_float_image(image)
+    h, w = img.shape
+    mask, full = _bright_mask(img, window_px)
+    mc = float(min_contrast) if min_contrast is not None else max(8.0, 0.15 * full)
+    nlab, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    found: list[CodedTarget] = []
+    min_area = np.pi * min_center_radius_px**2 * 0.5
+    for k in range(1, nlab):
+        x, y, bw, bh, area = stats[k]
+        if area < min_area or x <= 1 or y <= 1 or x + bw >= w - 1 or y + bh >= h - 1:
+            continue
+        sub = (labels[y : y + bh, x : x + bw] == k).astype(np.uint8)
+        cnts, _ = cv2.findContours(np.pad(sub, 1), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        if not cnts:
+            continue
+        cont = max(cnts, key=len).reshape(-1, 2).astype(np.float64) + [x - 1, y - 1]
+        if len(cont) < 8:
+            continue
+        try:
+            e0 = fit_ellipse(cont)
+        except EllipseFitError:
+            continue
+        if e0.b < min_center_radius_px * 0.5 or e0.a / e0.b > 10:
+            continue
+        if not 0.8 < area / (np.pi * e0.a * e0.b) < 1.2:
+            continue
+        # quick ring-presence test before the sub-pixel work
+        dec0 = _decode(img, _affine_map(e0), ri, ro, mc)
+        if isinstance(dec0, str):
+            continue
+        try:
+            e, _, _ = fit_dot_ellipse(img, e0, dark_inside=False)
+        except EllipseFitError:
+            continue
+        dec = _decode(img, _affine_map(e), ri, ro, mc)
+        if isinstance(dec, str):
+            continue
+        code = canonical_code(dec.bits)
+        if not is_valid_code(code):
+            continue
+        center = e.center
+        method = "ellipse"
+        n_edges, rms = 0, float("nan")
+        if radial:
+            try:
+                # keep the profiles' windows clear of the arcs at both ends of an edge
+                margin = max(4.0, 0.1 * (ro - ri) * np.sqrt(e.a * e.b))
+                edges = _radial_edges(img, labels, e, _affine_map(e), ri, ro, dec, margin)
+                if len(edges) >= 4:
+                    c_rad, rms, ok = radial_center(edges, e.center)
+                    n_edges = int(ok.sum())
+                    # re-read the code in the exact projective frame of the radial centre
+                    pm = _projective_map(e, c_rad)
+                    dec2 = _decode(img, pm, ri, ro, mc) if pm is not None else "no projective frame"
+                    if isinstance(dec2, str) or canonical_code(dec2.bits) != code:
+                        continue  # the two readings disagree: reject rather than guess
+                    center, method = c_rad, "radial"
+            except (ValueError, np.linalg.LinAlgError):
+                pass
+        found.append(
+            CodedTarget(
+                code=int(code),
+                center_px=(float(center[0]), float(center[1])),
+                ellipse_center_px=(float(e.center[0]), float(e.center[1])),
+                method=method,
+                ellipse=e,
+                n_radial_edges=n_edges,
+                radial_residual_px=rms,
+                contrast=dec.contrast,
+                bits=dec.bits,
+            )
+        )
+    # one target per code: duplicates mean a misread somewhere; keep none of them
+    codes = [t.code for t in found]
+    return [t for t in found if codes.count(t.code) == 1]
