@@ -629,7 +629,8 @@ def _fit_erf(P: np.ndarray, u: np.ndarray, iters: int = 3, step: np.ndarray | No
             t = t + np.clip(np.nan_to_num(dt), -1.0, 1.0)
             s = np.clip(s + np.clip(np.nan_to_num(ds), -0.5 * s, 0.5 * s), 0.1, 20.0)
     n_used = sum0(W) if W is not None else np.full(N, float(K))
-    res = np.sqrt(sum0(r * r) / np.maximum(n_used, 1.0))
+    with np.errstate(over="ignore", invalid="ignore"):
+        res = np.sqrt(sum0(r * r) / np.maximum(n_used, 1.0))
     ok = np.isfinite(t) & (B > 0) & (t > u[0]) & (t < u[-1])
     # s is along the normal; report it in sampling-direction units like the other
     # refiners (the caller multiplies by c)
@@ -727,48 +728,86 @@ def axis_profiles(imgf: np.ndarray, pix: np.ndarray, normals: np.ndarray, R: int
 SAMPLINGS = ("axis", "normal")
 
 
+def _unique_crossings(key: np.ndarray, pos: np.ndarray, t_abs: np.ndarray) -> np.ndarray:
+    """Indices keeping one point per edge crossing of a sampling line.
+
+    Two Canny pixels of one row (a staircase step) refine, from nearly the same
+    pixels, the same crossing of that row: keeping both would count one measurement
+    twice (correlated errors; a line or circle fit would weight that row double).
+    Points on the same line (``key``) within 0.5 px (``pos``) are one crossing; the
+    one refined from the pixel nearest to it (smallest ``t_abs``) is kept.
+    """
+    if len(key) == 0:
+        return np.zeros(0, np.intp)
+    order = np.lexsort((pos, key))
+    k, p = key[order], pos[order]
+    new = np.r_[True, (k[1:] != k[:-1]) | (np.diff(p) >= 0.5)]
+    cluster = np.cumsum(new) - 1
+    best = np.lexsort((t_abs[order], cluster))
+    first = np.r_[True, cluster[best][1:] != cluster[best][:-1]]
+    return np.sort(order[best[first]])
+
+
 def _refine(imgf, xy, nrm, pix, chain, kappa, refiner, half_width, drop_failed,
-            sampling="axis") -> EdgePoints:
+            sampling="axis", unique=False) -> EdgePoints:
     R = _HALF[refiner] if half_width is None else int(half_width)
     offsets = np.arange(-R, R + 1, dtype=np.float64)
     h, w = imgf.shape
+    n_all = len(xy)
     m = R + 2
+    # too close to the border for a full profile: not refined (dropped or nan)
     inside = (pix[:, 0] >= m) & (pix[:, 1] >= m) & (pix[:, 0] < w - m) & (pix[:, 1] < h - m)
-    if not inside.all():
-        # too close to the border for a full profile: refine the rest, drop these
-        xy, nrm, pix, chain, kappa = (a[inside] for a in (xy, nrm, pix, chain, kappa))
+    ii = np.flatnonzero(inside)
+    xs, ns, ps, ks = xy[ii], nrm[ii], pix[ii], kappa[ii]
     if sampling == "axis":
-        P, direction, step = axis_profiles(imgf, pix, nrm, R)
-        base = pix.astype(np.float64)
+        P, direction, step = axis_profiles(imgf, ps, ns, R)
+        base = ps.astype(np.float64)
     elif sampling == "normal":
-        P = sample_profiles(imgf, xy, nrm, offsets)
-        direction, step, base = nrm, np.ones(len(xy)), xy
+        P = sample_profiles(imgf, xs, ns, offsets)
+        direction, step, base = ns, np.ones(len(xs)), xs
     else:
         raise EdgeError(f"unknown sampling {sampling!r}; choose one of {SAMPLINGS}")
     if refiner == "erf":
-        fit = _refine_erf(P, offsets, step=step, kappa=kappa)
+        fit = _refine_erf(P, offsets, step=step, kappa=ks)
     else:
         fit = _REFINER_FUNCS[refiner](P, offsets)
     # t is along `direction`; its distance along the normal is t * step.
-    ok = fit.ok & (np.abs(fit.t * step) <= 1.5)
+    ok_i = fit.ok & (np.abs(fit.t * step) <= 1.5)
     pts = base + fit.t[:, None] * direction
+
+    def full(vals, fill=np.nan):
+        out = np.full((n_all,) + vals.shape[1:], fill, dtype=np.float64)
+        out[ii] = vals
+        return out
+
+    ok = np.zeros(n_all, bool)
+    ok[ii] = ok_i
     ep = EdgePoints(
-        xy=np.where(ok[:, None], pts, np.nan),
+        xy=np.where(ok[:, None], full(pts), np.nan),
         normal=nrm,
-        contrast=fit.contrast,
-        residual=fit.residual,
-        sigma_px=fit.sigma * step,
+        contrast=full(fit.contrast),
+        residual=full(fit.residual),
+        sigma_px=full(fit.sigma * step),
         pixel=pix,
         chain=chain,
         curvature=kappa,
     )
-    return ep.subset(ok) if drop_failed else ep
+    if not drop_failed:
+        return ep
+    if unique and sampling == "axis":
+        horiz = np.abs(direction[:, 0]) > 0
+        key = np.where(horiz, ps[:, 1], -1 - ps[:, 0]).astype(np.int64)
+        pos = np.where(horiz, pts[:, 0], pts[:, 1])
+        sel = np.flatnonzero(ok_i)
+        keep = sel[_unique_crossings(key[sel], pos[sel], np.abs(fit.t[sel]))]
+        return ep.subset(ii[keep])
+    return ep.subset(ok)
 
 
 def detect_edges(image: np.ndarray, *, refiner: str = DEFAULT_REFINER,
                  canny_low: float | None = None, canny_high: float | None = None,
                  roi: tuple[int, int, int, int] | None = None, half_width: int | None = None,
-                 chains: bool = False, sampling: str = "axis") -> EdgePoints:
+                 chains: bool = False, sampling: str = "axis", unique: bool = True) -> EdgePoints:
     """Canny + sub-pixel refinement of every edge pixel (module docstring).
 
     Parameters
@@ -781,6 +820,11 @@ def detect_edges(image: np.ndarray, *, refiner: str = DEFAULT_REFINER,
         coordinates.
     half_width : profile half-length in px (refiner default when None).
     chains : also label the 8-connected Canny chains (``EdgePoints.chain``).
+    sampling : ``"axis"`` (default: raw pixels along the row or column nearest the
+        normal, no interpolation) or ``"normal"`` (bilinear samples along the normal).
+    unique : with axis sampling, keep one point per crossing of a row / column (two
+        Canny pixels of a staircase step measure the same crossing from the same
+        pixels; see :func:`_unique_crossings`). Every Canny pixel is refined either way.
     """
     img = _as_gray(image)
     if refiner not in _REFINER_FUNCS:
@@ -824,7 +868,7 @@ def detect_edges(image: np.ndarray, *, refiner: str = DEFAULT_REFINER,
     nrm, mag, kappa, good = _gradients(imgf, pix)
     pix, nrm, kappa, chain = pix[good], nrm[good], kappa[good], chain[good]
     ep = _refine(imgf, pix.astype(np.float64), nrm, pix, chain, kappa, refiner, R, True,
-                 sampling)
+                 sampling, unique)
     if ox or oy:
         off = np.array([ox, oy])
         ep = EdgePoints(ep.xy + off, ep.normal, ep.contrast, ep.residual, ep.sigma_px,
