@@ -42,12 +42,19 @@ EXPECTED: dict[tuple[str, str], frozenset[str] | None] = {
     ("PUT", "/api/v1/parts/{part_id}"): ADMIN,
     ("DELETE", "/api/v1/parts/{part_id}"): ADMIN,
     ("GET", "/api/v1/audit"): ADMIN,
-}
-# Endpoints owned by the devices router (present once it is included).
-OPTIONAL: dict[tuple[str, str], frozenset[str] | None] = {
+    # the devices router (DEVICES): capture is the operator's, device set-up the admin's
     ("GET", "/api/v1/devices"): ALL,
-    ("POST", "/api/v1/captures"): MEASURE,
+    ("POST", "/api/v1/captures"): frozenset({"operator", "admin"}),
+    ("GET", "/api/v1/devices/laser/calibration"): ALL,
+    ("POST", "/api/v1/devices/laser/calibration/points"): ADMIN,
+    ("DELETE", "/api/v1/devices/laser/calibration/points"): ADMIN,
+    ("POST", "/api/v1/devices/laser/calibration"): ADMIN,
+    ("GET", "/api/v1/devices/sim/scene"): ALL,
+    ("PUT", "/api/v1/devices/sim/scene"): ADMIN,
+    ("PUT", "/api/v1/devices/sim/faults"): ADMIN,
 }
+# Endpoints that may or may not be present.
+OPTIONAL: dict[tuple[str, str], frozenset[str] | None] = {}
 
 
 def route_table(app) -> list[tuple[str, str]]:

@@ -66,6 +66,7 @@ def create_app(settings: Settings | None = None, *, run_jobs: bool = True, migra
     if migrate:
         upgrade(engine)
     state = AppState(settings, engine, make_sessionmaker(engine), ImageStore(settings.images_dir))
+    modules = [importlib.import_module(f"sheetgauge.api.routers.{name}") for name in ROUTERS]
 
     @asynccontextmanager
     async def lifespan(_app: FastAPI):
@@ -77,6 +78,14 @@ def create_app(settings: Settings | None = None, *, run_jobs: bool = True, migra
         try:
             yield
         finally:
+            for module in modules:
+                # a router may own resources (the devices router: the station's devices)
+                hook = getattr(module, "on_app_shutdown", None) or getattr(module, "close_station", None)
+                if hook is not None:
+                    try:
+                        await run_in_threadpool(hook, _app)
+                    except Exception:
+                        log.exception("shutdown hook of %s failed", module.__name__)
             if state.runner is not None:
                 await run_in_threadpool(state.runner.stop)
                 state.runner = None
@@ -90,8 +99,7 @@ def create_app(settings: Settings | None = None, *, run_jobs: bool = True, migra
     )
     app.state.sheetgauge = state
     errors.install(app)
-    for name in ROUTERS:
-        module = importlib.import_module(f"sheetgauge.api.routers.{name}")
+    for module in modules:
         app.include_router(module.router)
     app.router.routes.append(_FrontendMount("/", app=_Frontend(directory=STATIC_DIR, html=True, check_dir=False), name="frontend"))
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_upload_bytes)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import base64
+import hashlib
 import json
 import math
 from dataclasses import dataclass
@@ -47,22 +48,34 @@ async def read_upload(state: AppState, file: UploadFile | None, field: str, *, r
 
 @dataclass(frozen=True)
 class IngestedImage:
+    """A validated, decoded upload; its bytes reach the store only with ``ensure_image_row``."""
+
     sha256: str
     decoded: DecodedImage
-    size_bytes: int
+    data: bytes
+
+    @property
+    def size_bytes(self) -> int:
+        return len(self.data)
+
+
+def _decode(data: bytes, max_pixels: int) -> IngestedImage:
+    decoded = decode(data, max_pixels)
+    return IngestedImage(hashlib.sha256(data).hexdigest(), decoded, data)
 
 
 async def ingest_image(state: AppState, data: bytes, field: str) -> IngestedImage:
-    """Validate + decode (off the event loop), then store the original bytes atomically."""
+    """Validate + decode off the event loop (nothing is stored yet)."""
     try:
-        decoded = await run_in_threadpool(decode, data, state.settings.max_pixels)
+        return await run_in_threadpool(_decode, data, state.settings.max_pixels)
     except ImageError as exc:
         raise ImageError(exc.code, f"'{field}': {exc.message}", exc.status) from None
-    sha = await run_in_threadpool(state.images.put, data, decoded.header.format)
-    return IngestedImage(sha, decoded, len(data))
 
 
-def ensure_image_row(session: Session, img: IngestedImage) -> None:
+def ensure_image_row(state: AppState, session: Session, img: IngestedImage) -> None:
+    """Write the file (atomic, content-addressed) and its row, once all checks passed."""
+    sha = state.images.put(img.data, img.decoded.header.format)
+    assert sha == img.sha256
     if session.get(StoredImage, img.sha256) is None:
         h = img.decoded.header
         session.add(
@@ -146,6 +159,7 @@ def create_measurement(
     serial_number: str | None = None,
     station: str | None = None,
     laser_image: IngestedImage | None = None,
+    thickness_source: str | None = None,
 ) -> Measurement:
     """Store a measurement record and its job in one transaction (committed here).
 
@@ -175,16 +189,14 @@ def create_measurement(
         if part is None or part.deleted_at is not None:
             raise ApiError(404, "part_not_found", f"no part with id {part_id!r}")
     if thickness_mm is not None:
-        source = "given"
+        source = thickness_source or "given"
     elif part is not None and (t := part_thickness(part.program)) is not None:
         thickness_mm, source = t, "part"
-    elif laser_image is not None:
-        source = "laser"
     else:
         source = "none"
-    ensure_image_row(session, image)
+    ensure_image_row(state, session, image)
     if laser_image is not None:
-        ensure_image_row(session, laser_image)
+        ensure_image_row(state, session, laser_image)
     h = image.decoded.header
     m = Measurement(
         image_sha256=image.sha256,
@@ -220,16 +232,52 @@ def create_measurement(
     return m
 
 
+def laser_thickness(state: AppState, spot: IngestedImage, backlit: IngestedImage) -> tuple[float, str | None]:
+    """Thickness from a laser spot image with the station's active laser calibration
+    (kept by the devices package). Raises ApiError when there is none or no spot."""
+    from sheetgauge.devices.config import DeviceConfig
+    from sheetgauge.devices.laser_calibration import LaserCalibrationStore, thickness_from_spot
+
+    name = DeviceConfig.from_settings(state.settings).station_name
+    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in name)[:64] or "station"
+    record = LaserCalibrationStore(state.settings.data_dir / "devices" / safe / "laser").active()
+    if record is None:
+        raise ApiError(
+            409,
+            "laser_not_calibrated",
+            "a laser_image was sent but the laser has no calibration: calibrate it "
+            "(POST /api/v1/devices/laser/calibration), or send thickness_mm",
+        )
+    try:
+        st = thickness_from_spot(spot.decoded.grey, backlit.decoded.grey, record)
+    except ValueError as exc:
+        raise ApiError(422, "laser_spot_not_found", f"laser_image: {exc}") from None
+    return st.thickness_mm, st.calibration_id
+
+
+def part_has_thickness(session: Session, part_id: str | None) -> bool:
+    if part_id is None:
+        return False
+    part = session.get(Part, part_id)
+    ok = part is not None and part.deleted_at is None and part_thickness(part.program) is not None
+    session.rollback()  # end the read: no transaction stays open
+    return ok
+
+
 async def wait_for_record(state: AppState, model, record_id: str, timeout_s: float):
     """Poll until the record is done/failed or ``timeout_s`` passes; returns the record."""
     loop = asyncio.get_running_loop()
     deadline = loop.time() + timeout_s
     delay = 0.02
-    while True:
+
+    def load():
         with state.sessions() as s:
-            rec = s.get(model, record_id)
-            if rec is None or rec.status in ("done", "failed") or loop.time() >= deadline:
-                return rec
+            return s.get(model, record_id)
+
+    while True:
+        rec = await run_in_threadpool(load)
+        if rec is None or rec.status in ("done", "failed") or loop.time() >= deadline:
+            return rec
         await asyncio.sleep(delay)
         delay = min(delay * 1.5, 0.25)
 

@@ -83,7 +83,7 @@ def run_measurement(ctx: TaskContext, record_id: str, params: dict) -> dict:
             raise TaskError("record_missing", f"measurement {record_id} no longer exists")
         cal = s.get(Calibration, m.calibration_id) if m.calibration_id else None
         cal_rec = calibration_record(cal) if cal is not None else None
-        image_sha, laser_sha = m.image_sha256, m.laser_image_sha256
+        image_sha = m.image_sha256
         program, thickness, source = m.part_program, m.thickness_mm, m.thickness_source
     image = ctx.load_grey(image_sha)
 
@@ -99,29 +99,15 @@ def run_measurement(ctx: TaskContext, record_id: str, params: dict) -> dict:
         from sheetgauge.core.parts import PartProgram
 
         part = PartProgram.from_dict(program)
-    if thickness is None and laser_sha is not None:
-        thickness, source = _thickness_from_laser(ctx, laser_sha)
 
     from sheetgauge.core.pipeline import measure_part
 
-    result = measure_part(image, camera=camera, plane=plane, thickness_mm=thickness, part=part)
+    result = measure_part(
+        image, camera=camera, plane=plane, thickness_mm=thickness, part=part, thickness_source=source
+    )
     out = jsonable(result.to_dict())
-    out.setdefault("thickness_mm", thickness)
     out["thickness_source"] = source
     return out
-
-
-def _thickness_from_laser(ctx: TaskContext, laser_sha: str) -> tuple[float, str]:
-    laser_image = ctx.load_grey(laser_sha)
-    from sheetgauge.core import thickness as th
-
-    estimate = getattr(th, "thickness_from_laser_image", None)
-    if estimate is None:
-        raise TaskError(
-            "laser_unavailable",
-            "thickness from a laser image is not available in this version; send thickness_mm",
-        )
-    return float(estimate(laser_image)), "laser"
 
 
 def run_calibration(ctx: TaskContext, record_id: str, params: dict) -> dict:

@@ -115,9 +115,23 @@ async def post_calibration(
             "all calibration images and the plane image must come from the same camera at the same size; "
             f"got sizes {sorted(sizes)}",
         )
-    for img in [*ingested, plane]:
-        ensure_image_row(session, img)
     plane_name = getattr(plane_image, "filename", None) or "plane_image"
+    cal_id = await run_in_threadpool(
+        _store_calibration, state, session, principal, target_dict, names, ingested, plane, plane_name
+    )
+    rec = await wait_for_record(state, Calibration, cal_id, state.settings.sync_wait_s)
+
+    def to_dict(c, attempts):
+        with state.sessions() as s:
+            active = active_calibration(s)
+        return calibration_dict(c, active.id if active else None, attempts)
+
+    return await run_in_threadpool(respond_job, state, Calibration, rec, to_dict, state.sessions)
+
+
+def _store_calibration(state, session, principal, target_dict, names, ingested, plane, plane_name) -> str:
+    for img in [*ingested, plane]:
+        ensure_image_row(state, session, img)
     cal = Calibration(
         target=target_dict,
         images=[{"name": n, "sha256": i.sha256} for n, i in zip(names, ingested, strict=True)],
@@ -138,16 +152,9 @@ async def post_calibration(
         details={"target_type": target_dict["type"], "images": len(names)},
     )
     session.commit()
-    state.notify_jobs()
     session.close()
-    rec = await wait_for_record(state, Calibration, cal.id, state.settings.sync_wait_s)
-
-    def to_dict(c, attempts):
-        with state.sessions() as s:
-            active = active_calibration(s)
-        return calibration_dict(c, active.id if active else None, attempts)
-
-    return respond_job(state, Calibration, rec, to_dict, state.sessions)
+    state.notify_jobs()
+    return cal.id
 
 
 @router.get("/calibrations", response_model=CalibrationPage, summary="Calibrations, newest first")
@@ -229,7 +236,7 @@ def _image_by_index(c: Calibration, index: int) -> dict:
     responses={200: {"content": {"image/png": {"schema": {"type": "string", "format": "binary"}}}, "description": "8-bit PNG"}},
     summary="A calibration image (per_image order) as an 8-bit PNG",
 )
-async def get_calibration_image(
+def get_calibration_image(
     calibration_id: IdPath, index: Annotated[int, Path(ge=0, le=10_000)], state: State, _p: AnyRole
 ) -> Response:
     with state.sessions() as s:
@@ -237,7 +244,7 @@ async def get_calibration_image(
         ref = _image_by_index(c, index)
         meta = s.get(StoredImage, ref["sha256"])
         sha, fmt = meta.sha256, meta.format
-    png = await run_in_threadpool(_display_png, state, sha, fmt)
+    png = _display_png(state, sha, fmt)
     return Response(png, media_type="image/png", headers={"Cache-Control": "private, max-age=86400"})
 
 
@@ -247,10 +254,10 @@ async def get_calibration_image(
     responses={200: {"content": {"image/png": {"schema": {"type": "string", "format": "binary"}}}, "description": "8-bit PNG"}},
     summary="The calibration's plane image as an 8-bit PNG",
 )
-async def get_calibration_plane_image(calibration_id: IdPath, state: State, _p: AnyRole) -> Response:
+def get_calibration_plane_image(calibration_id: IdPath, state: State, _p: AnyRole) -> Response:
     with state.sessions() as s:
         c = _get(s, calibration_id)
         meta = s.get(StoredImage, c.plane_image["sha256"])
         sha, fmt = meta.sha256, meta.format
-    png = await run_in_threadpool(_display_png, state, sha, fmt)
+    png = _display_png(state, sha, fmt)
     return Response(png, media_type="image/png", headers={"Cache-Control": "private, max-age=86400"})

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import inspect
 import threading
+import weakref
 from typing import Annotated, Any
 
 from fastapi import Body, Depends, Query, Request
@@ -81,6 +82,8 @@ def get_station(request: Request) -> Station:
             except (ValueError, OSError) as exc:
                 raise ApiError(503, "device_not_configured", f"the station's devices cannot be set up: {exc}") from exc
             app_state.sheetgauge_station = station
+            # stop the simulators and close the ports with the app (tests make many apps)
+            weakref.finalize(request.app, station.close)
     return station
 
 

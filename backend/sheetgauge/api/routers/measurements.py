@@ -27,8 +27,10 @@ from sheetgauge.api.services import (
     encode_cursor,
     ingest_image,
     job_attempts,
+    laser_thickness,
     measurement_dict,
     parse_float,
+    part_has_thickness,
     read_upload,
     wait_for_record,
 )
@@ -48,9 +50,10 @@ INPUT_ERROR_CODES = {"invalid_input", "image_unreadable", "image_too_large", "im
 
 def respond_job(state, model, rec, to_dict, session_factory) -> Response:
     """201 with the finished record, 202 while it is queued/running, 422 for bad input."""
-    with session_factory() as s:
+    with session_factory() as s:  # closed before to_dict: no nested SQLite transactions
         rec = s.get(model, rec.id)
-        body = to_dict(rec, job_attempts(s, rec.id))
+        attempts = job_attempts(s, rec.id)
+    body = to_dict(rec, attempts)
     if rec.status == "failed" and rec.error_code in INPUT_ERROR_CODES:
         return error_response(422, rec.error_code, f"{rec.error} ({model.__tablename__[:-1]} {rec.id} recorded as failed)")
     status = 201 if rec.status in ("done", "failed") else 202
@@ -84,11 +87,16 @@ async def post_measurement(
     data = await read_upload(state, image, "image")
     img = await ingest_image(state, data, "image")
     laser = None
-    if isinstance(laser_image, UploadFile):
+    source = None
+    if hasattr(laser_image, "read"):
         laser_data = await read_upload(state, laser_image, "laser_image", required=False)
         if laser_data is not None:
             laser = await ingest_image(state, laser_data, "laser_image")
-    m = create_measurement(
+    if laser is not None and thickness is None and not await run_in_threadpool(part_has_thickness, session, part_id or None):
+        thickness, _laser_cal = await run_in_threadpool(laser_thickness, state, laser, img)
+        source = "laser"
+    m = await run_in_threadpool(
+        create_measurement,
         state,
         session,
         principal,
@@ -99,10 +107,11 @@ async def post_measurement(
         serial_number=serial,
         station=station_,
         laser_image=laser,
+        thickness_source=source,
     )
-    session.close()
+    await run_in_threadpool(session.close)
     rec = await wait_for_record(state, Measurement, m.id, state.settings.sync_wait_s)
-    return respond_job(state, Measurement, rec, measurement_dict, state.sessions)
+    return await run_in_threadpool(respond_job, state, Measurement, rec, measurement_dict, state.sessions)
 
 
 Verdict = Literal["pass", "fail"]
@@ -266,11 +275,11 @@ def _csv(v: Any) -> str:
 
 
 def spec_limits(nominal: float | None, tol_lower: float | None, tol_upper: float | None):
-    """(LSL, USL). Tolerances are deviations from nominal; tol_lower may be given signed
-    (-0.1) or as a magnitude (0.1): both mean 0.1 below nominal."""
+    """(LSL, USL): tolerances are signed deviations from nominal (core.dimensions:
+    pass when nominal + tol_lower <= value <= nominal + tol_upper)."""
     if nominal is None or tol_lower is None or tol_upper is None:
         return None, None
-    return nominal - abs(tol_lower), nominal + abs(tol_upper)
+    return nominal + tol_lower, nominal + tol_upper
 
 
 def capability(values: list[float], lsl: float | None, usl: float | None):
@@ -349,12 +358,12 @@ def get_measurement(measurement_id: IdPath, session: DbSession, _p: AnyRole) -> 
     responses={200: {"content": {"image/png": {"schema": {"type": "string", "format": "binary"}}}, "description": "8-bit PNG"}},
     summary="The measured image as an 8-bit PNG (for display)",
 )
-async def get_measurement_image(measurement_id: IdPath, state: State, _p: AnyRole) -> Response:
+def get_measurement_image(measurement_id: IdPath, state: State, _p: AnyRole) -> Response:
     with state.sessions() as s:
         m = _get(s, measurement_id)
         meta = s.get(StoredImage, m.image_sha256)
         sha, fmt = meta.sha256, meta.format
-    png = await run_in_threadpool(_display_png, state, sha, fmt)
+    png = _display_png(state, sha, fmt)
     return Response(png, media_type="image/png", headers={"Cache-Control": "private, max-age=86400"})
 
 

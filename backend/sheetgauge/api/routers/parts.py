@@ -66,7 +66,7 @@ async def post_part(
     dxf: Annotated[UploadFile | str | None, File(description="a DXF drawing of the part")] = None,
     program: Annotated[str | None, Form(max_length=5_000_000, description="part program JSON")] = None,
 ) -> dict:
-    has_dxf = isinstance(dxf, UploadFile)
+    has_dxf = hasattr(dxf, "read")
     if has_dxf == bool(program):
         raise ApiError(422, "missing_field", "send exactly one of 'dxf' (a file) or 'program' (JSON text)")
     dxf_sha = None

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
-import inspect
 from typing import Annotated, Literal
 
 from fastapi import Depends, File, Form, UploadFile
@@ -26,11 +25,14 @@ AnyRole = Annotated[Principal, Depends(require_roles("operator", "qa", "mes", "a
 DETECTORS = {
     "coded": ("sheetgauge.core.targets.coded", "detect_coded_targets"),
     "circles": ("sheetgauge.core.targets.circle_grid", "detect_circles"),
+    # with rows and cols: the ordered grid, each item with its row and col
+    "grid": ("sheetgauge.core.targets.circle_grid", "detect_circle_grid"),
 }
 
 
 def _detector(kind: str):
     module_name, func_name = DETECTORS[kind]
+    kind = kind if kind != "grid" else "circles"
     try:
         module = importlib.import_module(module_name)
     except ImportError as exc:
@@ -50,8 +52,7 @@ def _item(obj) -> dict:
 
 
 def _run(func, image, extra: dict) -> list[dict]:
-    params = inspect.signature(func).parameters
-    kwargs = {k: v for k, v in extra.items() if v is not None and k in params}
+    kwargs = {k: v for k, v in extra.items() if v is not None}
     return [_item(t) for t in func(image, **kwargs)]
 
 
@@ -64,7 +65,11 @@ async def detect(
     rows: Annotated[int | None, Form(ge=2, le=1000, description="circle grid rows (optional)")] = None,
     cols: Annotated[int | None, Form(ge=2, le=1000, description="circle grid columns (optional)")] = None,
 ) -> dict:
-    func = _detector(kind)
+    if (rows is None) != (cols is None):
+        raise ApiError(422, "invalid_field", "send both 'rows' and 'cols' (an ordered circle grid) or neither")
+    if rows is not None and kind != "circles":
+        raise ApiError(422, "invalid_field", "'rows' and 'cols' apply to kind=circles only")
+    func = _detector("grid" if rows is not None else kind)
     data = await read_upload(state, image, "image")
     img = await ingest_image(state, data, "image")
     grey = img.decoded.grey
