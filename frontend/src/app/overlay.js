@@ -136,37 +136,49 @@ function splitRuns(pts, gap = 6) {
   return runs.filter((r) => r.length > 1);
 }
 
+function nearestDist(pts, q) {
+  let best = Infinity;
+  for (const p of pts) { const d = (p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2; if (d < best) best = d; }
+  return Math.sqrt(best);
+}
+
 function circlePx(f, mapper, units, contoursById) {
   // polyline of the fitted circle (or arc) on the image
   const n = 120;
-  const pts = [];
   const r = f.diameter / 2;
-  let a0 = 0; let a1 = 360;
-  if (f.start_angle !== undefined && f.end_angle !== undefined) {
-    a0 = f.start_angle; a1 = f.end_angle;
-    if (a1 < a0) a1 += 360;
-  }
-  if (mapper && f.center) {
-    for (let i = 0; i <= n; i++) {
-      const a = ((a0 + (a1 - a0) * (i / n)) * Math.PI) / 180;
-      const q = mapper.map([f.center[0] + r * Math.cos(a), f.center[1] + r * Math.sin(a)]);
-      if (q) pts.push(q);
-    }
-    return pts;
-  }
-  // no mapper: radius in px from the feature's own contour
   const c = contoursById.get(f.contour_id);
-  let rp = f.radius_px || (f.diameter_px ? f.diameter_px / 2 : null);
-  if (!rp && units === 'px') rp = r;
-  if (!rp && c && c.upper_px && f.center_px) {
-    let s = 0;
-    for (const p of c.upper_px) s += Math.hypot(p[0] - f.center_px[0], p[1] - f.center_px[1]);
-    rp = s / c.upper_px.length;
+  const usePlane = mapper && f.center;
+  let rp = null;
+  if (!usePlane) {
+    rp = f.radius_px || (f.diameter_px ? f.diameter_px / 2 : null);
+    if (!rp && units === 'px') rp = r;
+    if (!rp && c && c.upper_px && f.center_px) {
+      let s = 0;
+      for (const p of c.upper_px) s += Math.hypot(p[0] - f.center_px[0], p[1] - f.center_px[1]);
+      rp = s / c.upper_px.length;
+    }
+    if (!rp || !f.center_px) return [];
   }
-  if (!rp || !f.center_px) return [];
+  const at = (deg) => {
+    const a = (deg * Math.PI) / 180;
+    return usePlane ? mapper.map([f.center[0] + r * Math.cos(a), f.center[1] + r * Math.sin(a)])
+      : [f.center_px[0] + rp * Math.cos(a), f.center_px[1] + rp * Math.sin(a)];
+  };
+  let a0 = 0; let sweep = 360;
+  if (f.start_angle !== undefined && f.end_angle !== undefined && f.start_angle !== null) {
+    // the arc runs one way or the other from start to end: take the side the contour is on
+    a0 = f.start_angle;
+    const ccw = ((f.end_angle - f.start_angle) % 360 + 360) % 360;
+    sweep = ccw;
+    if (c && c.upper_px && c.upper_px.length) {
+      const mid1 = at(a0 + ccw / 2); const mid2 = at(a0 - (360 - ccw) / 2);
+      if (mid1 && mid2 && nearestDist(c.upper_px, mid2) < nearestDist(c.upper_px, mid1)) sweep = -(360 - ccw);
+    }
+  }
+  const pts = [];
   for (let i = 0; i <= n; i++) {
-    const a = ((a0 + (a1 - a0) * (i / n)) * Math.PI) / 180;
-    pts.push([f.center_px[0] + rp * Math.cos(a), f.center_px[1] + rp * Math.sin(a)]);
+    const q = at(a0 + sweep * (i / n));
+    if (q) pts.push(q);
   }
   return pts;
 }
@@ -190,6 +202,49 @@ function dimensionRefs(d, featById) {
     if (f && !found.includes(f)) found.push(f);
   }
   return found;
+}
+
+function footOnLine(p, a, b) {
+  const dx = b[0] - a[0]; const dy = b[1] - a[1];
+  const L = dx * dx + dy * dy || 1;
+  const t = ((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / L;
+  return [a[0] + t * dx, a[1] + t * dy];
+}
+
+/** Two image points to draw a dimension between, from the features it refers to. */
+function dimensionGeometry(d, refs, rec, mapper) {
+  const kind = d.kind || '';
+  if (kind === 'extent' && d.axis && mapper) {
+    // overall extent of the outer contour along `axis` (in the record's units frame)
+    const outer = (rec.contours || []).find((c) => c.kind === 'outer');
+    const pts = outer ? (rec.units === 'px' ? outer.upper_px : outer.upper) : null;
+    if (!pts || !pts.length) return null;
+    const [ux, uy] = d.axis;
+    let lo = Infinity; let hi = -Infinity; let cx = 0; let cy = 0;
+    for (const p of pts) { const t = p[0] * ux + p[1] * uy; if (t < lo) lo = t; if (t > hi) hi = t; cx += p[0]; cy += p[1]; }
+    cx /= pts.length; cy /= pts.length;
+    const tc = cx * ux + cy * uy;
+    const e0 = [cx + (lo - tc) * ux, cy + (lo - tc) * uy]; const e1 = [cx + (hi - tc) * ux, cy + (hi - tc) * uy];
+    const a = mapper.map(e0); const b = mapper.map(e1);
+    return a && b ? [a, b] : null;
+  }
+  if (refs.length === 1 && (refs[0].kind === 'circle' || refs[0].kind === 'arc')) {
+    const c = refs[0].centerPx; const r = refs[0].rPx;
+    return [[c[0] - r, c[1]], [c[0] + r, c[1]]];
+  }
+  if (refs.length === 1 && refs[0].kind === 'line') return [refs[0].a, refs[0].b];
+  if (refs.length >= 2) {
+    const [f1, f2] = refs;
+    if (f1.kind === 'line' && f2.kind === 'line') {
+      // distance between (near-)parallel edges: the perpendicular from the middle of one
+      const m = [(f1.a[0] + f1.b[0]) / 2, (f1.a[1] + f1.b[1]) / 2];
+      return [m, footOnLine(m, f2.a, f2.b)];
+    }
+    if (f1.kind === 'line' && f2.kind !== 'line') return [footOnLine(f2.centerPx, f1.a, f1.b), f2.centerPx];
+    if (f2.kind === 'line' && f1.kind !== 'line') return [f1.centerPx, footOnLine(f1.centerPx, f2.a, f2.b)];
+    return [featureAnchor(f1), featureAnchor(f2)];
+  }
+  return null;
 }
 
 function featureAnchor(f) {
@@ -231,7 +286,7 @@ export function measurementItems(rec) {
       if (pts.length < 2) continue;
       const centerPx = f.center_px || centroid(pts);
       const it = {
-        id: `feat:${f.id}`, type: 'polyline', layer: 'features', pts, closed: kind === 'circle', color: COLORS.fit, width: 1.3,
+        id: `feat:${f.id}`, type: 'polyline', layer: 'features', priority: 1, pts, closed: kind === 'circle', color: COLORS.fit, width: 1.3,
         dash: kind === 'arc' ? [6, 4] : null,
         info: {
           title: `${kind === 'circle' ? 'Circle' : 'Arc'} ${f.id}`,
@@ -277,14 +332,8 @@ export function measurementItems(rec) {
     let target = null;
     if (!a || !b) {
       const refs = dimensionRefs(d, featById);
-      if (refs.length === 1 && (refs[0].kind === 'circle' || refs[0].kind === 'arc')) {
-        const c = refs[0].centerPx; const r = refs[0].rPx;
-        a = [c[0] - r, c[1]]; b = [c[0] + r, c[1]];
-      } else if (refs.length === 1 && refs[0].kind === 'line') {
-        a = refs[0].a; b = refs[0].b;
-      } else if (refs.length >= 2) {
-        a = featureAnchor(refs[0]); b = featureAnchor(refs[1]);
-      }
+      const g = dimensionGeometry(d, refs, rec, mapper);
+      if (g) [a, b] = g;
       target = refs[0] ? refs[0].item : null;
     }
     const lim = limitsOf(d);

@@ -1,7 +1,7 @@
 // One measurement shown in full: verdict, image with overlay, dimensions, features.
 // Used by the operator view (fresh result) and by the QA record detail.
 import { api, blobUrl } from './api.js';
-import { h, clear, num, fmtLen, fmtPoint, fmtTime, shortId, limitsOf, toleranceState, chip, errorBox, banner, digitsFor } from './ui.js';
+import { h, clear, fmtTol, num, fmtLen, fmtPoint, fmtTime, shortId, limitsOf, toleranceState, chip, errorBox, banner, digitsFor } from './ui.js';
 import { OverlayViewer } from './viewer.js';
 import { measurementItems, COLORS } from './overlay.js';
 
@@ -38,6 +38,7 @@ function metaList(rec) {
     ['units', rec.units || '—'],
     ['thickness', rec.thickness_mm !== null && rec.thickness_mm !== undefined ? `${num(rec.thickness_mm, 3)} mm (${rec.thickness_source || '?'})` : `— (${rec.thickness_source || 'none'})`],
     ['image', rec.image_size ? `${rec.image_size[0]} × ${rec.image_size[1]} px` : '—'],
+    ['edge method', rec.method ? `${rec.method}${rec.threshold_level !== undefined ? ` (Tc ${num(rec.threshold_level, 1)})` : ''}` : '—'],
     ['pipeline', total ? `${num(total, 0)} ms` : '—'],
   ];
   return h('dl.meta', { 'data-testid': 'meta' }, rows.flatMap(([k, v]) => [h('dt', k), h('dd', { 'data-key': k }, v)]));
@@ -68,7 +69,7 @@ export function dimensionTable(rec, onPick) {
       h('td.name', d.name),
       h('td.num', { 'data-testid': 'dim-value' }, num(d.value, dg)),
       h('td.num', num(d.nominal, dg)),
-      h('td.num.nowrap', lim ? (Math.abs(d.tol_lower + d.tol_upper) < 1e-12 ? `±${num(d.tol_upper, dg)}` : `${num(d.tol_lower, dg)}/+${num(d.tol_upper, dg)}`) : '—'),
+      h('td.num.nowrap', lim ? fmtTol(d, dg) : '—'),
       h('td.num', dev === null ? '—' : `${dev >= 0 ? '+' : ''}${num(dev, dg)}`),
       h('td.num', d.uncertainty !== undefined && d.uncertainty !== null ? num(d.uncertainty, dg + 1) : '—'),
       h('td', chip(st)));
@@ -118,6 +119,8 @@ export async function renderMeasurement(container, rec, { extra } = {}) {
     if (tr) tr.classList.add('picked');
     if (!id || !viewer.focus(id)) banner(`“${d.name}” has no geometry that can be drawn on the image.`, 'info');
   });
+  const warnings = (rec.warnings || []).map((w) => (typeof w === 'string' ? w : w.message || JSON.stringify(w)));
+  if (warnings.length) side.append(h('div.warnings', { 'data-testid': 'warnings' }, h('b', 'Warnings'), h('ul', warnings.map((w) => h('li', w)))));
   side.append(layerToggles(viewer, counts), h('h3', 'Dimensions'), table, featureTables(rec), h('h3', 'Record'), metaList(rec));
   if (extra) side.append(extra);
   try {

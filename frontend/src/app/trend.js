@@ -2,12 +2,14 @@
 // tolerance band filled between the limits (uPlot: fast canvas charts, 50 kB).
 import uPlot from '../vendor/uPlot.esm.js';
 import { COLORS } from './overlay.js';
+import { limitsOf } from './ui.js';
 
 export function trendChart(host, t, name) {
   const pts = [...t.points].sort((a, b) => new Date(a.created_at) - new Date(b.created_at));
   const xs = pts.map((p) => new Date(p.created_at).getTime() / 1000);
-  const lo = t.nominal !== null && t.tol_lower !== null ? t.nominal + t.tol_lower : null;
-  const hi = t.nominal !== null && t.tol_upper !== null ? t.nominal + t.tol_upper : null;
+  const lim = limitsOf(t);
+  const lo = lim ? lim[0] : null;
+  const hi = lim ? lim[1] : null;
   const ok = pts.map((p) => (p.pass === false ? null : p.value));
   const bad = pts.map((p) => (p.pass === false ? p.value : null));
   const constant = (v) => xs.map(() => v);

@@ -66,13 +66,21 @@ export function shortId(id) { return id === undefined || id === null ? '—' : S
 
 /**
  * Absolute tolerance limits [lo, hi] of a dimension, or null without a program.
- * `tol_lower`/`tol_upper` are signed deviations from the nominal (core/parts.py):
- * the accepted range is nominal + tol_lower … nominal + tol_upper.
+ * `tol_lower`/`tol_upper` are deviations from the nominal; the lower one may be given
+ * signed (-0.1) or as a magnitude (0.1), both meaning 0.1 below (as the service reads
+ * them for Cp/Cpk): the accepted range is nominal - |tol_lower| … nominal + |tol_upper|.
  */
 export function limitsOf(d) {
   if (d.nominal === null || d.nominal === undefined) return null;
   if (d.tol_lower === null || d.tol_lower === undefined || d.tol_upper === null || d.tol_upper === undefined) return null;
-  return [d.nominal + d.tol_lower, d.nominal + d.tol_upper];
+  return [d.nominal - Math.abs(d.tol_lower), d.nominal + Math.abs(d.tol_upper)];
+}
+
+/** "±0.050" or "−0.020/+0.050" */
+export function fmtTol(d, digits = 3) {
+  if (d.tol_lower === null || d.tol_lower === undefined || d.tol_upper === null || d.tol_upper === undefined) return '—';
+  const lo = Math.abs(d.tol_lower); const hi = Math.abs(d.tol_upper);
+  return Math.abs(lo - hi) < 1e-12 ? `±${hi.toFixed(digits)}` : `−${lo.toFixed(digits)}/+${hi.toFixed(digits)}`;
 }
 
 // A dimension is "near the limit" when it passes but has used more than this share of
@@ -81,7 +89,7 @@ export const NEAR_LIMIT_SHARE = 0.8;
 
 /** 'pass' | 'near' | 'fail' | 'missing' | 'none' (no tolerance). */
 export function toleranceState(d) {
-  if (d.value === null || d.value === undefined) return 'missing';
+  if (d.value === null || d.value === undefined || d.status === 'missing') return 'missing';
   if (d.pass === false) return 'fail';
   const lim = limitsOf(d);
   if (!lim) return d.pass === true ? 'pass' : 'none';
@@ -93,7 +101,7 @@ export function toleranceState(d) {
   return 'pass';
 }
 
-export const STATE_LABEL = { pass: 'pass', near: 'near limit', fail: 'fail', missing: 'missing', none: 'no tolerance' };
+export const STATE_LABEL = { pass: 'pass', near: 'near limit', fail: 'fail', missing: 'missing', none: '—' };
 
 export function chip(state, text) {
   return h(`span.chip.st-${state}`, { 'data-state': state }, text || STATE_LABEL[state] || state);

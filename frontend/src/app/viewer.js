@@ -341,7 +341,7 @@ export class OverlayViewer {
       if (!it.hoverable || this.hidden.has(it.layer) || !it.info) continue;
       const d = hitDistance(it, x, y, tol);
       if (d > tol) continue;
-      const key = [PRIORITY[it.type] ?? 9, d];
+      const key = [it.priority ?? PRIORITY[it.type] ?? 9, d];
       if (key[0] < bestKey[0] || (key[0] === bestKey[0] && key[1] < bestKey[1])) {
         best = it; bestKey = key;
         if (it.type === 'markers') it._bestIndex = it._hitIndex;

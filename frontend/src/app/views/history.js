@@ -1,7 +1,7 @@
 // QA view: measurement history with filters and paging, record detail with review,
 // per-dimension trend with tolerance band and Cp/Cpk, CSV export of the filtered set.
 import { api, query, pollRecord } from '../api.js';
-import { h, clear, field, errorBox, fmtTime, shortId, verdictChip, chip, num, download, banner } from '../ui.js';
+import { h, clear, fmtTol, field, errorBox, fmtTime, shortId, verdictChip, chip, num, download, banner } from '../ui.js';
 import { renderMeasurement, reviewPanel } from '../result.js';
 import { trendChart } from '../trend.js';
 
@@ -187,9 +187,9 @@ async function renderTrend(root, params, session) {
         h('div.stat', h('span', 'n'), h('b', { 'data-testid': 'stat-n' }, t.n ?? vals.length)),
         h('div.stat', h('span', 'Cp'), h('b', { 'data-testid': 'stat-cp' }, num(t.cp, 2)), chip(capState(t.cp), t.cp === null || t.cp === undefined ? 'n/a' : t.cp >= 1.33 ? 'capable' : t.cp >= 1 ? 'marginal' : 'not capable')),
         h('div.stat', h('span', 'Cpk'), h('b', { 'data-testid': 'stat-cpk' }, num(t.cpk, 2)), chip(capState(t.cpk), t.cpk === null || t.cpk === undefined ? 'n/a' : t.cpk >= 1.33 ? 'capable' : t.cpk >= 1 ? 'marginal' : 'not capable')),
-        h('div.stat', h('span', 'mean'), h('b', num(mean, 4))), h('div.stat', h('span', 'σ'), h('b', num(sd, 4))),
+        h('div.stat', h('span', 'mean'), h('b', num(t.mean ?? mean, 4))), h('div.stat', h('span', 'σ'), h('b', num(t.std ?? sd, 4))),
         h('div.stat', h('span', 'nominal'), h('b', num(t.nominal, 3))),
-        h('div.stat', h('span', 'tolerance'), h('b', `${num(t.tol_lower, 3)} / +${num(t.tol_upper, 3)}`)));
+        h('div.stat', h('span', 'tolerance'), h('b', fmtTol(t))));
       if (!t.points.length) clear(msg, h('p.muted', 'No measurements of this dimension in the chosen range.'));
       history.replaceState(null, '', `#/history/trend?${new URLSearchParams({ part_id: partSel.value, dimension: dimSel.value, since: since.value, until: until.value })}`);
     } catch (err) { clear(msg, errorBox(err, 'Trend could not be loaded')); }

@@ -42,6 +42,11 @@ export async function render(root, segs, params, session) {
   options(session).then(({ parts, cals, errors }) => {
     for (const p of parts) partSel.append(h('option', { value: p.id }, `${p.name}${p.version ? ` (v${p.version})` : ''}`));
     for (const c of cals) calSel.append(h('option', { value: c.id }, `${shortId(c.id)} · ${num(c.rms_reprojection_px, 3)} px rms${c.active ? ' · active' : ''}`));
+    if (!cals.some((c) => c.active)) {
+      // nothing to measure in mm with: say so, and default to pixels rather than fail
+      calSel.options[0].textContent = 'active calibration (none is active)';
+      calSel.value = 'none';
+    }
     const want = params.get('part');
     if (want) partSel.value = want;
     if (errors.length) msg.append(errorBox(errors[0], 'Could not load the lists of parts and calibrations'));

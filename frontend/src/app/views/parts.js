@@ -136,7 +136,9 @@ async function renderPart(root, id, session) {
     if (names.some((n) => !n)) { msg.append(errorBox('Every dimension needs a name.')); return; }
     if (new Set(names).size !== names.length) { msg.append(errorBox('Dimension names must be unique.')); return; }
     for (const d of dims) {
-      if (d.tol_lower !== null && d.tol_upper !== null && d.tol_lower > d.tol_upper) { msg.append(errorBox(`${d.name}: the lower tolerance is above the upper.`)); return; }
+      for (const k of ['nominal', 'tol_lower', 'tol_upper']) {
+        if (d[k] !== null && d[k] !== undefined && !Number.isFinite(d[k])) { msg.append(errorBox(`${d.name}: ${k} must be a number.`)); return; }
+      }
     }
     save.disabled = true;
     try {

@@ -1,0 +1,338 @@
+"""The workstation in a real browser: Debian's Chromium driven by Playwright against the
+real server (see conftest.py). Each test reads what a person would read off the page and
+checks it against the API."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import time
+
+import pytest
+
+from .conftest import GRID, sign_in
+
+pytestmark = pytest.mark.browser
+
+
+# ------------------------------------------------------------------ helpers
+def wait_done(client, path: str, timeout: float = 240.0) -> dict:
+    t0 = time.monotonic()
+    while True:
+        r = client.get(path)
+        r.raise_for_status()
+        rec = r.json()
+        if rec["status"] in ("done", "failed"):
+            return rec
+        assert time.monotonic() - t0 < timeout, f"{path} still {rec['status']} after {timeout} s"
+        time.sleep(0.3)
+
+
+def api_measure(server, image_path, **fields) -> dict:
+    with server.client() as c, open(image_path, "rb") as f:
+        r = c.post("/measurements", files={"image": (image_path.name, f, "image/png")}, data=fields)
+        assert r.status_code in (201, 202), r.text
+        return wait_done(c, f"/measurements/{r.json()['id']}")
+
+
+def wait_result(page, timeout=120_000):
+    page.wait_for_selector("[data-testid=verdict]", timeout=timeout)
+    page.wait_for_function("window.sgViewer && window.sgViewer.imageSize !== null", timeout=30_000)
+
+
+def painted_overlay_pixels(page) -> int:
+    return page.evaluate(
+        """() => { const c = document.querySelector('canvas.overlay');
+        const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+        let n = 0; for (let i = 3; i < d.length; i += 4) if (d[i] > 0) n++; return n; }"""
+    )
+
+
+def digits(units: str) -> int:
+    return 2 if units == "px" else 3
+
+
+def nav_views(page) -> list[str]:
+    return page.eval_on_selector_all("#nav a", "els => els.map(e => e.dataset.view)")
+
+
+@pytest.fixture(scope="session")
+def active_calibration(server, sim_images):
+    """The id of an active calibration from the simulated grid (the UI test below makes
+    and activates one when it runs first; otherwise it is made here through the API)."""
+    with server.client() as c:
+        items = c.get("/calibrations").json()["items"]
+        act = [x for x in items if x.get("active")]
+        if act:
+            return act[0]["id"]
+        files = [("images", (p.name, open(p, "rb"), "image/png")) for p in sim_images["poses"]]
+        files.append(("plane_image", (sim_images["plane"].name, open(sim_images["plane"], "rb"), "image/png")))
+        r = c.post("/calibrations", data={"target": json.dumps(GRID)}, files=files)
+        assert r.status_code in (201, 202), r.text
+        rec = wait_done(c, f"/calibrations/{r.json()['id']}")
+        assert rec["status"] == "done", rec.get("error")
+        c.post(f"/calibrations/{rec['id']}/activate").raise_for_status()
+        return rec["id"]
+
+
+@pytest.fixture(scope="module")
+def px_measurement(server, sim_images):
+    return api_measure(server, sim_images["part"], calibration_id="none", serial_number="SN-PX-1", station="ST-PX")
+
+
+# ------------------------------------------------------------------ sign-in
+def test_wrong_key_gives_readable_message_and_stores_nothing(page, server, shots):
+    page.goto(server.url + "/")
+    page.fill("[data-testid=api-key]", "not-a-key-anyone-has")
+    page.click("[data-testid=sign-in]")
+    err = page.wait_for_selector("[data-testid=error]")
+    text = err.inner_text()
+    assert "Sign-in failed" in text and "API key" in text, text
+    assert page.evaluate("sessionStorage.length") == 0
+    assert page.query_selector("[data-testid=me]") is None
+    shots(page, "signin-wrong-key")
+    # and the right key works from the same page
+    page.fill("[data-testid=api-key]", server.admin_key)
+    page.click("[data-testid=sign-in]")
+    page.wait_for_selector("[data-testid=me]")
+    assert "admin" in page.inner_text("[data-testid=me]")
+    assert page.evaluate("sessionStorage.getItem('sheetgauge.api_key')") == server.admin_key
+    assert page.evaluate("localStorage.getItem('sheetgauge.api_key')") is None
+
+
+# ------------------------------------------------------------------ calibration
+def test_calibration_from_simulated_targets(page, server, sim_images, shots):
+    sign_in(page, server)
+    page.click("#nav a[data-view=calibration]")
+    page.wait_for_selector("[data-testid=target-json]")
+    page.fill("[data-testid=target-json]", json.dumps(GRID, indent=1))
+    page.set_input_files("[data-testid=calib-images]", [str(p) for p in sim_images["poses"]])
+    page.set_input_files("[data-testid=plane-image]", str(sim_images["plane"]))
+    page.click("[data-testid=run-calibration]")
+    page.wait_for_selector("[data-testid=progress]:not([hidden])")
+    page.wait_for_selector("[data-testid=calibration-report]", timeout=200_000)
+    page.wait_for_function("window.sgViewer && window.sgViewer.imageSize !== null")
+    cal_id = page.url.split("#/calibration/")[1]
+    with server.client() as c:
+        rec = c.get(f"/calibrations/{cal_id}").json()
+    assert rec["status"] == "done"
+    report = page.inner_text("[data-testid=calibration-report]")
+    assert f"{rec['rms_reprojection_px']:.4f} px" in report
+    assert f"{rec['mm_per_px']:.5f} mm/px" in report
+    rows = page.locator("[data-testid=per-image] tbody tr")
+    assert rows.count() == len(rec["per_image"]) >= 3
+    for i, per in enumerate(rec["per_image"]):
+        assert f"{per['points_found']} / {per['points_expected']}" in rows.nth(i).inner_text()
+    # the detected centres of the shown image are drawn, one marker each
+    n_drawn = page.evaluate("sgViewer.items[0].pts.length")
+    assert n_drawn == len(rec["per_image"][0]["points_px"]) == GRID["rows"] * GRID["cols"]
+    assert painted_overlay_pixels(page) > 100
+    shots(page, "calibration-report")
+    page.click("[data-testid=activate]")
+    page.wait_for_selector("[data-testid=activate]:has-text('Active')")
+    with server.client() as c:
+        assert c.get(f"/calibrations/{cal_id}").json()["active"] is True
+    page.click("text=← calibrations")
+    page.wait_for_selector("[data-testid=calibration-table]")
+    assert cal_id[:8] in page.inner_text("[data-testid=calibration-table]")
+    shots(page, "calibration-list")
+
+
+# ------------------------------------------------------------------ operator
+def test_operator_measures_simulated_part(page, server, sim_images, shots, active_calibration):
+    key = server.make_key("operator-ui", "operator")
+    sign_in(page, server, key)
+    assert nav_views(page) == ["measure", "history"]  # no calibration or parts for operators
+    page.set_input_files("[data-testid=image-file]", str(sim_images["part"]))
+    page.click("text=More: serial, station, thickness, laser image")
+    page.fill("[data-testid=serial]", "SN-OP-7")
+    page.fill("[data-testid=station]", "ST-UI")
+    page.click("[data-testid=measure]")
+    wait_result(page)
+    mid = page.url.split("#/measure/")[1]
+    with server.client() as c:
+        rec = c.get(f"/measurements/{mid}").json()
+    assert rec["status"] == "done" and rec["calibration_id"] == active_calibration
+    assert rec["serial_number"] == "SN-OP-7" and rec["station"] == "ST-UI"
+    assert rec["created_by"] == "operator-ui"
+    verdict = page.get_attribute("[data-testid=verdict]", "data-verdict")
+    assert verdict == (rec["verdict"] or "none")
+    units = rec["units"]
+    assert units == "mm"
+    rows = page.locator("[data-testid=dim-row]")
+    assert rows.count() == len(rec["dimensions"]) > 0
+    for d in rec["dimensions"]:
+        shown = page.inner_text(f"[data-testid=dim-row][data-name='{d['name']}'] [data-testid=dim-value]")
+        assert shown == f"{d['value']:.{digits(units)}f}", d["name"]
+    # the simulated 12 mm hole, read off the page, in mm through the calibration
+    hole = next(d for d in rec["dimensions"] if d.get("kind") == "diameter")
+    shown = float(page.inner_text(f"[data-testid=dim-row][data-name='{hole['name']}'] [data-testid=dim-value]"))
+    assert abs(shown - 12.0) < 0.05, shown
+    assert page.inner_text("[data-testid=meta] dd[data-key=by]") == "operator-ui"
+    assert painted_overlay_pixels(page) > 500
+    shots(page, "operator-result")
+
+
+def test_bad_file_gives_readable_message(page, server, sim_images, shots):
+    sign_in(page, server)
+    page.set_input_files("[data-testid=image-file]", str(sim_images["bad"]))
+    page.click("[data-testid=measure]")
+    err = page.wait_for_selector("[data-testid=error]")
+    text = err.inner_text()
+    with server.client() as c, open(sim_images["bad"], "rb") as f:
+        r = c.post("/measurements", files={"image": ("x.png", f, "image/png")}, data={"calibration_id": "none"})
+    assert 400 <= r.status_code < 500
+    assert text.startswith("Measurement not started:")
+    assert r.json()["error"]["message"] in text
+    # the page is still usable: the form is there, no result was shown
+    assert page.is_enabled("[data-testid=measure]")
+    assert page.query_selector("[data-testid=verdict]") is None
+    shots(page, "operator-bad-file")
+
+
+def test_zoom_pan_find_and_hover(page, server, px_measurement, shots):
+    rec = px_measurement
+    sign_in(page, server)
+    page.goto(f"{server.url}/#/measure/{rec['id']}")
+    wait_result(page)
+    page.wait_for_timeout(600)
+    vp = "sgViewer.viewer.viewport"
+    z0 = page.evaluate(f"{vp}.getZoom(true)")
+    box = page.locator("[data-testid=viewer]").bounding_box()
+    cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    page.mouse.move(cx, cy)
+    for _ in range(5):
+        page.mouse.wheel(0, -240)
+        page.wait_for_timeout(60)
+    page.wait_for_function(f"{vp}.getZoom(true) > {2 * z0}")
+    page.wait_for_timeout(700)
+    z1 = page.evaluate(f"{vp}.getZoom(true)")
+    c0 = page.evaluate(f"(() => {{ const c = {vp}.getCenter(true); return [c.x, c.y]; }})()")
+    page.mouse.move(cx, cy)
+    page.mouse.down()
+    page.mouse.move(cx + 160, cy + 90, steps=12)
+    page.mouse.up()
+    page.wait_for_timeout(900)
+    c1 = page.evaluate(f"(() => {{ const c = {vp}.getCenter(true); return [c.x, c.y]; }})()")
+    # dragging the image right and down moves the view's centre left and up
+    assert c1[0] < c0[0] and c1[1] < c0[1], (c0, c1)
+    assert painted_overlay_pixels(page) > 50
+    shots(page, "operator-zoomed")
+    assert "zoom" in page.inner_text("[data-testid=viewer-status]")
+
+    # click a dimension row: the view zooms to it
+    hole = next(d for d in rec["dimensions"] if d.get("kind") == "diameter")
+    circle = next(c for c in rec["features"]["circles"] if c["id"] == hole["features"][0])
+    page.click(f"[data-testid=dim-row][data-name='{hole['name']}']")
+    page.wait_for_timeout(1500)
+    center_img = page.evaluate(
+        f"(() => {{ const p = {vp}.viewportToImageCoordinates({vp}.getCenter(true)); return [p.x - 0.5, p.y - 0.5]; }})()"
+    )
+    assert math.dist(center_img, circle["center_px"]) < 3.0, (center_img, circle["center_px"])
+    assert page.evaluate(f"{vp}.getZoom(true)") > z0
+
+    # hover the fitted circle (a quarter turn from the diameter line): its numbers appear
+    sx, sy = page.evaluate(
+        f"(() => {{ const it = sgViewer.items.find(i => i.id === 'feat:{circle['id']}'); const p = it.pts[30]; return sgViewer.toScreen(p[0], p[1]); }})()"
+    )
+    vb = page.locator("[data-testid=viewer]").bounding_box()
+    page.mouse.move(vb["x"] + sx, vb["y"] + sy)
+    page.wait_for_selector("[data-testid=hover-tip]:not([hidden])")
+    tip = page.inner_text("[data-testid=hover-tip]")
+    assert f"Circle {circle['id']}" in tip
+    assert f"{circle['diameter']:.2f} px" in tip
+    shots(page, "operator-hover")
+    assert z1 > z0
+
+
+# ------------------------------------------------------------------ QA
+@pytest.fixture(scope="module")
+def history_set(server, sim_images):
+    recs = [
+        api_measure(server, sim_images["part"], calibration_id="none", serial_number="SN-H-A", station="S1"),
+        api_measure(server, sim_images["part"], calibration_id="none", serial_number="SN-H-B", station="S2"),
+        api_measure(server, sim_images["part"], calibration_id="none", serial_number="SN-H-A", station="S2"),
+    ]
+    assert all(r["status"] == "done" for r in recs)
+    return recs
+
+
+def test_history_filters_paging_and_csv_export(page, server, history_set, shots):
+    key = server.make_key("qa-ui", "qa")
+    sign_in(page, server, key)
+    assert nav_views(page) == ["history", "parts"]
+    page.wait_for_selector("[data-testid=history-row]")
+    page.fill("[data-testid=f-serial]", "SN-H-A")
+    page.click("[data-testid=apply-filters]")
+    page.wait_for_function("location.hash.includes('serial_number=SN-H-A')")
+    page.wait_for_selector("[data-testid=history-row]")
+    page.wait_for_timeout(300)
+    ids = page.eval_on_selector_all("[data-testid=history-row]", "rs => rs.map(r => r.dataset.id)")
+    with server.client() as c:
+        api_ids = [m["id"] for m in c.get("/measurements", params={"serial_number": "SN-H-A"}).json()["items"]]
+    assert ids == api_ids and len(ids) == 2
+    shots(page, "history-filtered")
+
+    page.fill("[data-testid=f-station]", "S2")
+    page.click("[data-testid=apply-filters]")
+    page.wait_for_function("document.querySelectorAll('[data-testid=history-row]').length === 1")
+    assert page.get_attribute("[data-testid=history-row]", "data-id") == history_set[2]["id"]
+
+    # export what the filters show
+    with page.expect_download() as dl:
+        page.click("[data-testid=export-csv]")
+    body = open(dl.value.path(), encoding="utf-8").read()
+    with server.client(key) as c:
+        api_csv = c.get("/measurements/export.csv", params={"serial_number": "SN-H-A", "station": "S2"}).text
+    assert body == api_csv
+    rows = list(csv.DictReader(io.StringIO(body)))
+    assert rows and {r["measurement_id"] if "measurement_id" in r else r["id"] for r in rows} == {history_set[2]["id"]}
+    assert len(rows) == len(history_set[2]["dimensions"])
+
+    # paging with the cursor: 2 per page, newest first, same as the API
+    page.goto(f"{server.url}/#/history?limit=2")
+    page.wait_for_selector("[data-testid=history-row]")
+    first = page.eval_on_selector_all("[data-testid=history-row]", "rs => rs.map(r => r.dataset.id)")
+    page.click("[data-testid=next-page]")
+    page.wait_for_function("document.querySelector('[data-testid=page-no]').textContent.startsWith('page 2')")
+    second = page.eval_on_selector_all("[data-testid=history-row]", "rs => rs.map(r => r.dataset.id)")
+    with server.client() as c:
+        p1 = c.get("/measurements", params={"limit": 2}).json()
+        p2 = c.get("/measurements", params={"limit": 2, "cursor": p1["next_cursor"]}).json()
+    assert first == [m["id"] for m in p1["items"]] and second == [m["id"] for m in p2["items"]]
+    assert not set(first) & set(second)
+    page.click("[data-testid=prev-page]")
+    page.wait_for_function("document.querySelector('[data-testid=page-no]').textContent.startsWith('page 1')")
+
+
+def test_qa_reviews_a_record(page, server, history_set, shots):
+    key = server.make_key("qa-reviewer", "qa")
+    sign_in(page, server, key)
+    target = history_set[1]
+    page.goto(f"{server.url}/#/history/{target['id']}")
+    wait_result(page)
+    assert "SN-H-B" in page.inner_text("[data-testid=meta]")
+    page.fill("[data-testid=review-comment]", "burr on the slot, rework")
+    page.click("[data-testid=reject]")
+    page.wait_for_selector("[data-testid=review-state]:has-text('rejected')")
+    with server.client() as c:
+        rec = c.get(f"/measurements/{target['id']}").json()
+    assert rec["review"]["decision"] == "rejected"
+    assert rec["review"]["comment"] == "burr on the slot, rework"
+    assert rec["review"]["by"] == "qa-reviewer"
+    assert "qa-reviewer" in page.inner_text("[data-testid=review-state]")
+    shots(page, "qa-record-review")
+
+
+def test_operator_may_not_review(page, server, history_set):
+    key = server.make_key("operator-2", "operator")
+    sign_in(page, server, key)
+    page.goto(f"{server.url}/#/history/{history_set[0]['id']}")
+    wait_result(page)
+    assert page.query_selector("[data-testid=reject]") is None
+    assert page.query_selector("[data-testid=export-csv]") is None
+    page.goto(f"{server.url}/#/calibration")
+    err = page.wait_for_selector("[data-testid=error]")
+    assert "not available to the role “operator”" in err.inner_text()
