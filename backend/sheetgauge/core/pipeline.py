@@ -42,6 +42,7 @@ from .upper_edge import (
     distance_mean_offset,
     fit_edge_profiles,
     predict_wall_offset,
+    wall_offsets_from_contour,
 )
 
 __all__ = ["MeasureOptions", "MeasurementResult", "MeasurementError", "NoPartError", "measure_part"]
@@ -80,6 +81,7 @@ class MeasureOptions:
     min_hole_area_px: float = 30.0
     max_contour_points: int = 2000
     edge_refiner: str = "erf"
+    exact_wall: bool = True
     uncertainty: UncertaintyModel | None = None
 
     @classmethod
@@ -372,6 +374,18 @@ def measure_part(
     visible = delta > 0.05
     if opt.method == "per_point":
         pf = fit_edge_profiles(g, Q, mvec, tvec, np.where(visible, delta, 0.0))
+        if mm_mode and T_geo > 0 and opt.exact_wall:
+            # second pass: exact crescent widths from the first pass's plane contour
+            xy1 = to_plane(camera, plane, Q + (pf.s0 + np.where(visible, delta, 0.0))[:, None] * mvec, T_geo)
+            xy1[~pf.ok] = np.nan
+            win = min(int(np.ceil(1.5 * np.percentile(np.abs(delta), 99.5))) + 6, 40)
+            d2 = np.concatenate([
+                wall_offsets_from_contour(camera, plane, Q[lab == i], mvec[lab == i], xy1[lab == i], T_geo, window=win)
+                for i in range(len(Ps))
+            ])
+            delta = np.where(np.isfinite(d2), d2, delta)
+            visible = delta > 0.05
+            pf = fit_edge_profiles(g, Q, mvec, tvec, np.where(visible, delta, 0.0), sigma_px=float(np.median(pf.sigma)))
         s_up = pf.s0 + np.where(visible, delta, 0.0)
         s_low = np.where(visible, pf.s0, np.nan)
         ok = pf.ok & ~border
@@ -519,7 +533,9 @@ def measure_part(
     else:
         from .parts import evaluate_part
 
-        ev = evaluate_part(part, circle_fits, line_fits, outer_xy, model=model, thickness_mm=T)
+        # the wall's apparent width widens the zone a sharp corner disturbs
+        gap = 1.0 + float(np.percentile(np.abs(delta), 99)) * scale if len(delta) else 1.0
+        ev = evaluate_part(part, circle_fits, line_fits, outer_xy, model=model, thickness_mm=T, corner_gap_mm=gap)
         dims, verdict, alignment, profile = ev.dimensions, ev.verdict, ev.alignment, ev.profile
         warnings.extend(ev.warnings)
     timings["dimensions"] = (time.perf_counter() - t0) * 1e3

@@ -45,6 +45,7 @@ __all__ = [
     "UpperEdge",
     "contour_frame",
     "predict_wall_offset",
+    "wall_offsets_from_contour",
     "fit_edge_profiles",
     "distance_mean_offset",
     "curvature_correction",
@@ -139,6 +140,63 @@ def predict_wall_offset(
     return (2 * a + k * v2) / (1 + k * a + root)
 
 
+def _ray_polyline(P: np.ndarray, m: np.ndarray, C: np.ndarray, window: int) -> np.ndarray:
+    """Signed offset s along m where the line ``P_i + s m_i`` crosses the closed
+    polyline ``C`` (ordered like P), searching segments ``i-window .. i+window``; the
+    crossing nearest to P_i; NaN if none."""
+    n = len(P)
+    k = np.arange(-window, window + 1)
+    i0 = (np.arange(n)[:, None] + k[None, :]) % n
+    A = C[i0]
+    B = C[(i0 + 1) % n]
+    e = B - A
+    mx, my = m[:, 0:1], m[:, 1:2]
+    det = -mx * e[..., 1] + my * e[..., 0]
+    rx = A[..., 0] - P[:, 0:1]
+    ry = A[..., 1] - P[:, 1:2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sv = (-rx * e[..., 1] + ry * e[..., 0]) / det
+        u = (mx * ry - my * rx) / det
+    ok = (u >= -1e-9) & (u <= 1 + 1e-9) & np.isfinite(sv)
+    sv = np.where(ok, sv, np.inf)
+    j = np.argmin(np.abs(sv), axis=1)
+    out = sv[np.arange(n), j]
+    return np.where(np.isfinite(out), out, np.nan)
+
+
+def wall_offsets_from_contour(
+    camera: CameraModel,
+    plane: PlanePose,
+    points_px: np.ndarray,
+    m_px: np.ndarray,
+    xy_mm: np.ndarray,
+    thickness_mm: float,
+    window: int = 12,
+) -> np.ndarray:
+    """Exact crescent widths from a first estimate of the contour on the plane.
+
+    With vertical walls the upper edge is the plane contour ``xy`` seen at height T and
+    the lower edge the same contour at height 0; both are projected, and the normal
+    line of every point is intersected with both curves: ``Δ = s_upper - s_lower``
+    (> 0 where the wall is visible).  Unlike :func:`predict_wall_offset` this needs no
+    local curvature, so it holds near the ends of a small hole's crescent.
+    ``xy_mm`` (N, 2) must be ordered like ``points_px`` (NaN rows are interpolated).
+    """
+    P = np.asarray(points_px, dtype=np.float64)
+    X = np.asarray(xy_mm, dtype=np.float64).copy()
+    bad = ~np.isfinite(X).all(axis=1)
+    if bad.all():
+        return np.full(len(P), np.nan)
+    if bad.any():
+        idx = np.arange(len(X))
+        good = np.flatnonzero(~bad)
+        for c in range(2):
+            X[bad, c] = np.interp(idx[bad], good, X[good, c], period=len(X))
+    U = project_plane_points(camera, plane, X, thickness_mm)
+    L = project_plane_points(camera, plane, X, 0.0)
+    return _ray_polyline(P, m_px, U, window) - _ray_polyline(P, m_px, L, window)
+
+
 @dataclass(frozen=True)
 class ProfileFit:
     """Per-point result of :func:`fit_edge_profiles` (arrays of length N).
@@ -177,7 +235,8 @@ def _gather(image, q, m, t, s_lo, s_hi, step, lateral):
     vals = image[iyc, ixc].astype(np.float64)
     s = (ix - q[:, None, None, 0]) * m[:, None, None, 0] + (iy - q[:, None, None, 1]) * m[:, None, None, 1]
     n = len(q)
-    return vals.reshape(n, -1), s.reshape(n, -1), ok.reshape(n, -1).astype(np.float64)
+    expected = inside.sum(axis=1) * L.shape[-1]
+    return vals.reshape(n, -1), s.reshape(n, -1), ok.reshape(n, -1).astype(np.float64), expected
 
 
 _AS_P = 0.3275911 / np.sqrt(2.0)
@@ -259,8 +318,8 @@ def _levels_lin(y, w, Pl, Pu, two, G):
 def _init_edge(y, s, w, delta, G):
     """Start value of s0: the area (moment) edge of each profile, less the wall's
     share of a double step (``Δ (G - D) / (B - D)``)."""
-    lo = s.min(axis=1, keepdims=True)
-    hi = s.max(axis=1, keepdims=True)
+    lo = np.where(w > 0, s, np.inf).min(axis=1, keepdims=True)
+    hi = np.where(w > 0, s, -np.inf).max(axis=1, keepdims=True)
     wb = w * (s < lo + 1.5)
     wd = w * (s > hi - 1.5)
     B = (wb * y).sum(1) / np.maximum(wb.sum(1), 1)
@@ -351,8 +410,8 @@ def fit_edge_profiles(
         return ProfileFit(z, z, z, z, z, z, z, np.zeros(0, bool))
 
     s_lo = -search - delta - half_len
-    s_hi = search + half_len + np.zeros(n)
-    y, s, wgt = _gather(img, q, m, t, s_lo, s_hi, step, lateral)
+    s_hi = search + half_len + delta  # the threshold contour may lie on either edge
+    y, s, wgt, expected = _gather(img, q, m, t, s_lo, s_hi, step, lateral)
 
     sigma = np.full(n, 1.0 if sigma_px is None else float(sigma_px))
     fit_sigma = sigma_px is None
@@ -421,7 +480,7 @@ def fit_edge_profiles(
         & (np.abs(out_s0 + 0.5 * delta) <= search + 0.5 * delta + 0.25)
         & (contrast > 0)
         & (contrast > 6 * rms)
-        & (wgt.sum(axis=1) >= 0.6 * wgt.shape[1])
+        & (wgt.sum(axis=1) >= 0.8 * expected)
     )
     return ProfileFit(out_s0, delta, sigma, B, G, D, rms, ok)
 
