@@ -35,20 +35,21 @@ def test_vertical_edge_profile_fits_the_exact_model_at_the_true_position(offset)
     assert abs(_box_blurred_step(np.array([0.0]), sigma)[0] - 0.5) < 1e-12
 
 
-@pytest.mark.parametrize("angle", [3.0, 17.0, 38.0, 135.0, 200.0, 291.0])
-def test_angled_edge_row_area_gives_the_edge_crossing_to_0_01_px(angle):
-    # Row sums are preserved by the pixel box and by the symmetric PSF for a straight
-    # edge, so the dark length of each row is the edge's crossing of that row.
-    img, truth = render_edge(angle, 0.37, 1.2, size=(96, 64), bits=16, dark_dn=2000.0, bright_dn=60000.0)
+@pytest.mark.parametrize("angle", [3.0, 17.0, 38.0, 135.0, 200.0, 291.0, 88.0])
+def test_angled_edge_line_area_gives_the_edge_crossing_to_0_01_px(angle):
+    # Row (or column) sums are preserved by the pixel box and by the symmetric PSF for a
+    # straight edge, so the dark length of each row is the edge's crossing of that row.
+    img, truth = render_edge(angle, 0.37, 1.2, size=(96, 96), bits=16, dark_dn=2000.0, bright_dn=60000.0)
     n = np.array(truth.normal)
-    if abs(n[0]) < 0.5:
-        pytest.skip("nearly horizontal edge: rows do not cross it")
+    p = np.array(truth.point_px)
     f = (img.astype(np.float64) - truth.dark_dn) / (truth.bright_dn - truth.dark_dn)
-    rows = np.arange(10, 54)
-    # the length of the row on the left side of the edge
-    left_len = (1.0 - f[rows]).sum(axis=1) if n[0] > 0 else f[rows].sum(axis=1)
+    if abs(n[0]) < abs(n[1]):  # nearly horizontal edge: work along columns
+        f, n, p = f.T, n[::-1], p[::-1]
+    lines = np.arange(30, 66)
+    # the length of each row on the left side of the edge
+    left_len = (1.0 - f[lines]).sum(axis=1) if n[0] > 0 else f[lines].sum(axis=1)
     # x where the line crosses row y: (x - px) n_x + (y - py) n_y = 0
-    x_true = truth.point_px[0] - (rows - truth.point_px[1]) * n[1] / n[0]
+    x_true = p[0] - (lines - p[1]) * n[1] / n[0]
     x_meas = -0.5 + left_len
     assert np.max(np.abs(x_meas - x_true)) < 0.01
 
