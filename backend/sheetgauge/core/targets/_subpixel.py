@@ -174,7 +174,7 @@ def refine_edge_model(
     half_px: float = 3.5,
     tangent_half_px: float = 1.0,
     sigma0_px: float = 1.0,
-    iterations: int = 10,
+    iterations: int = 7,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Edge location by fitting the blurred-step model to the raw pixels around each
     point, all points at once (no interpolation, so no pixel-locking).
@@ -195,13 +195,23 @@ def refine_edge_model(
     if n == 0:
         return xy.copy(), np.zeros(0, bool), np.zeros(0), np.zeros(0)
     h, w = img.shape
-    W = int(np.ceil(half_px + tangent_half_px)) + 1
-    o = np.arange(-W, W + 1)
-    ox, oy = np.meshgrid(o, o)
-    ox, oy = ox.ravel(), oy.ravel()
-    base = np.rint(xy).astype(np.int64)
-    px = base[:, 0:1] + ox[None]
-    py = base[:, 1:2] + oy[None]
+    # pixels of a sheared band along each normal: for every step along the dominant
+    # axis of the normal, the 3 (or more) pixels across it nearest the normal line
+    W = int(np.ceil(half_px)) + 1
+    k = np.arange(-W, W + 1)
+    nb = int(np.ceil(tangent_half_px))
+    acr = np.arange(-nb, nb + 1)
+    horiz = np.abs(nrm[:, 0]) >= np.abs(nrm[:, 1])
+    ndom = np.where(horiz, nrm[:, 0], nrm[:, 1])
+    noth = np.where(horiz, nrm[:, 1], nrm[:, 0])
+    xdom = np.where(horiz, xy[:, 0], xy[:, 1])
+    xoth = np.where(horiz, xy[:, 1], xy[:, 0])
+    dom = np.rint(xdom)[:, None] + k[None]  # (n, K) dominant-axis pixel coordinate
+    cen = np.rint(xoth[:, None] + (dom - xdom[:, None]) * (noth / ndom)[:, None])
+    dom = np.repeat(dom[:, :, None], len(acr), 2).reshape(n, -1)
+    oth = (cen[:, :, None] + acr[None, None]).reshape(n, -1)
+    px = np.where(horiz[:, None], dom, oth).astype(np.int64)
+    py = np.where(horiz[:, None], oth, dom).astype(np.int64)
     inb = (px >= 0) & (px < w) & (py >= 0) & (py < h)
     vals = img[np.clip(py, 0, h - 1), np.clip(px, 0, w - 1)].astype(np.float64)
     rx = px - xy[:, 0:1]

@@ -165,7 +165,7 @@ def fit_dot_ellipse(
     e = coarse
     if n_points is None:
         perim = np.pi * (3 * (e.a + e.b) - np.sqrt((3 * e.a + e.b) * (e.a + 3 * e.b)))
-        n_points = int(np.clip(perim * 1.5, 48, 2048))
+        n_points = int(np.clip(perim, 48, 2048))
     t = np.linspace(0, 2 * np.pi, n_points, endpoint=False)
     half = float(np.clip(0.25 * e.b, 2.0, 4.0))
     used, rms = 0, np.inf

@@ -373,6 +373,7 @@ def _radial_edges(
     if len(comps) != runs:
         return []
     c = e.center
+    Einv = np.linalg.inv(ellipse_affine_frame(e))
     scale = np.sqrt(e.a * e.b)  # px per unit rho (rough)
     thr = max(1.2, 0.04 * scale * ri)
     edges: list[np.ndarray] = []
@@ -388,6 +389,8 @@ def _radial_edges(
         if res is None:
             return []
         comp_centroid = np.array([xs.mean(), ys.mean()])
+        # contour points' radius in the central ellipse's affine frame (1 = its rim)
+        rho_c = np.linalg.norm((cont - c) @ Einv.T, axis=1)
         for psi, pts in res:
             # straight-line refit, reselect contour points near it, within the ring and
             # on the ray's side of the centre (the opposite boundary may be collinear)
@@ -395,8 +398,7 @@ def _radial_edges(
             ray = np.array([np.cos(psi), np.sin(psi)])
             for _ in range(2):
                 dist = np.abs((cont - m) @ np.array([-d[1], d[0]]))
-                r = np.linalg.norm(cont - c, axis=1)
-                sel = (dist < 1.5) & (r > scale * ri * 0.95) & (r < scale * ro * 1.05) & ((cont - c) @ ray > 0)
+                sel = (dist < 1.5) & (rho_c > ri * 0.85) & (rho_c < ro * 1.15) & ((cont - c) @ ray > 0)
                 if sel.sum() < 4:
                     return []
                 m, d = _fit_line(cont[sel])
@@ -496,7 +498,7 @@ def detect_coded_targets(
         if radial:
             try:
                 # keep the profiles' windows clear of the arcs at both ends of an edge
-                margin = max(4.0, 0.1 * (ro - ri) * np.sqrt(e.a * e.b))
+                margin = float(np.clip(0.15 * (ro - ri) * np.sqrt(e.a * e.b), 2.5, 6.0))
                 edges = _radial_edges(img, labels, e, _affine_map(e), ri, ro, dec, margin)
                 if len(edges) >= 4:
                     c_rad, rms, ok = radial_center(edges, e.center)
