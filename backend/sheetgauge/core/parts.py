@@ -451,15 +451,15 @@ def part_from_dxf(data: bytes | str, *, name: str = "part", thickness_mm: float 
     for e in msp:
         t = e.dxftype()
         if t == "LINE":
-            a = np.array(e.dxf.start[:2], float)
-            b = np.array(e.dxf.end[:2], float)
+            a = np.array((e.dxf.start.x, e.dxf.start.y), float)
+            b = np.array((e.dxf.end.x, e.dxf.end.y), float)
             if np.hypot(*(b - a)) > 1e-9:
                 open_ents.append(NominalLine(a, b))
         elif t == "ARC":
-            c = np.array(e.dxf.center[:2], float)
+            c = np.array((e.dxf.center.x, e.dxf.center.y), float)
             open_ents.append(NominalArc(c, float(e.dxf.radius), float(e.dxf.start_angle), float(e.dxf.end_angle), True))
         elif t == "CIRCLE":
-            circles.append((np.array(e.dxf.center[:2], float), 2.0 * float(e.dxf.radius)))
+            circles.append((np.array((e.dxf.center.x, e.dxf.center.y), float), 2.0 * float(e.dxf.radius)))
         elif t == "LWPOLYLINE":
             pts = np.array([(p[0], p[1]) for p in e.get_points("xy")], float)
             bul = [float(p[4]) for p in e.get_points("xyseb")]

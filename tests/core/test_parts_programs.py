@@ -1,0 +1,139 @@
+"""Part programs: JSON schema, DXF import (arcs, bulges), alignment, checks, verdict."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from measure_synth import near_station, plate_part, program_from_sim  # noqa: E402
+
+from sheetgauge.core.parts import PartProgram, PartProgramError, part_from_dxf  # noqa: E402
+from sheetgauge.core.pipeline import measure_part  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def station():
+    return near_station()
+
+
+def _dxf_bytes() -> bytes:
+    import ezdxf
+
+    doc = ezdxf.new()
+    msp = doc.modelspace()
+    # outer: 100 x 60 rectangle whose right end is a half circle (LWPOLYLINE bulge = 1)
+    # and whose top-left corner is an ARC fillet r = 5 built from LINE + ARC entities
+    msp.add_lwpolyline([(5, 0, 0, 0, 0), (100, 0, 0, 0, 1.0), (100, 60, 0, 0, 0), (5, 60)], format="xyseb")
+    msp.add_line((0, 5), (0, 55))
+    msp.add_arc((5, 55), 5, 90, 180)
+    msp.add_arc((5, 5), 5, 180, 270)
+    msp.add_line((0, 55), (0, 55))  # degenerate, ignored
+    msp.add_circle((30, 30), 8)
+    msp.add_circle((70, 30), 6)
+    # a slot as a closed polyline with two bulges
+    msp.add_lwpolyline([(40, 10, 0, 0, 1.0), (40, 16, 0, 0, 0), (20, 16, 0, 0, 1.0), (20, 10)], format="xyseb", close=True)
+    s = io.StringIO()
+    doc.write(s)
+    return s.getvalue().encode()
+
+
+def test_dxf_with_arcs_and_bulges():
+    p = part_from_dxf(_dxf_bytes(), name="dxf part", thickness_mm=2.0)
+    assert p.name == "dxf part" and p.thickness_mm == 2.0
+    kinds = [type(e).__name__ for e in p.outer]
+    assert kinds.count("NominalArc") == 3 and kinds.count("NominalLine") == 3
+    # the bulge arc: half circle of radius 30 about (100, 30)
+    big = [e for e in p.outer if type(e).__name__ == "NominalArc" and abs(e.radius - 30) < 1e-9]
+    assert len(big) == 1 and np.allclose(big[0].center, (100, 30))
+    circles = {h.name: h for h in p.holes if h.kind == "circle"}
+    assert sorted(h.diameter for h in circles.values()) == [12.0, 16.0]
+    slots = [h for h in p.holes if h.kind == "profile"]
+    assert len(slots) == 1 and np.allclose(slots[0].center, (30, 13), atol=0.3)
+    pts = p.outer_points(0.05)
+    assert pts[:, 0].max() == pytest.approx(130.0, abs=1e-3)  # 100 + r 30
+    # automatic dimensions: both diameters and the centre distance (40 mm)
+    dims = {d.name: d for d in p.dimensions}
+    assert any(d.kind == "center_distance" and d.nominal == pytest.approx(40.0) for d in dims.values())
+    # round trip through JSON
+    again = PartProgram.from_dict(json.loads(json.dumps(p.to_dict())))
+    assert again.to_dict() == p.to_dict()
+
+
+def test_bad_programs_are_rejected_clearly():
+    with pytest.raises(PartProgramError, match="not a readable DXF"):
+        part_from_dxf(b"garbage that is not dxf")
+    with pytest.raises(PartProgramError, match="kind"):
+        PartProgram.from_dict({"name": "x", "holes": [{"name": "A", "center": [0, 0], "diameter": 5}],
+                               "dimensions": [{"name": "d", "kind": "volume", "refs": ["A"]}]})
+    with pytest.raises(PartProgramError, match="no hole"):
+        PartProgram.from_dict({"name": "x", "dimensions": [{"name": "d", "kind": "diameter", "refs": ["Z"]}]})
+    with pytest.raises(PartProgramError, match="diameter"):
+        PartProgram.from_dict({"name": "x", "holes": [{"name": "A", "center": [0, 0], "diameter": -1}]})
+    with pytest.raises(ValueError):
+        PartProgram.from_dict([1, 2])
+
+
+def test_program_check_passes_a_good_part_and_reports_each_dimension(station):
+    part = plate_part(3.0)
+    img, truth = station.render_part(part, offset_mm=(2.0, -1.5), rotation_deg=4.0, seed=7)
+    prog = PartProgram.from_dict(program_from_sim(part, tol=(-0.02, 0.02)))
+    r = measure_part(img, camera=truth.camera(), plane=truth.plane(), thickness_mm=3.0, part=prog)
+    d = r.to_dict()
+    assert d["verdict"] == "pass", [x for x in d["dimensions"] if not x["pass"]]
+    by = {x["name"]: x for x in d["dimensions"]}
+    for name, nominal in truth.dimensions.items():
+        assert by[name]["nominal"] == pytest.approx(nominal)
+        assert abs(by[name]["value"] - nominal) < 0.01
+        assert by[name]["pass"] is True and by[name]["uncertainty"] > 0
+    # the alignment maps the measurement onto the drawing: the inverse of the placement
+    assert d["alignment"]["rotation_deg"] == pytest.approx(-4.0, abs=0.01)
+    a = math.radians(4.0)
+    Rp = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+    assert np.allclose(d["alignment"]["translation_mm"], -Rp.T @ np.array([2.0, -1.5]), atol=0.01)
+    assert d["profile"]["max_abs_mm"] < 0.05
+
+
+def test_out_of_tolerance_fails_and_missing_feature_is_missing(station):
+    part = plate_part(0.0)
+    img, truth = station.render_part(part, seed=8)
+    prog = program_from_sim(part, tol=(-0.02, 0.02))
+    # nominal of L1 off by 0.1 mm -> fail; an extra nominal hole that is not there -> missing
+    prog["dimensions"][0]["nominal"] = 44.1
+    prog["holes"].append({"name": "X9", "type": "circle", "center": [0.0, 0.0], "diameter": 6.0})
+    prog["dimensions"].append({"name": "dX9", "kind": "diameter", "refs": ["X9"]})
+    r = measure_part(img, camera=truth.camera(), plane=truth.plane(), thickness_mm=0.0, part=PartProgram.from_dict(prog))
+    d = r.to_dict()
+    by = {x["name"]: x for x in d["dimensions"]}
+    assert by["L1"]["pass"] is False and by["L1"]["status"] == "ok"
+    assert by["dX9"]["status"] == "missing" and by["dX9"]["value"] is None and by["dX9"]["pass"] is False
+    # the other features are not affected by the missing one
+    assert by["L2"]["pass"] is True and by["d1"]["pass"] is True
+    assert d["alignment"]["missing"] == ["X9"]
+    assert d["verdict"] == "fail"
+
+
+def test_part_thicker_than_its_program_says(station):
+    part = plate_part(5.0)
+    img, truth = station.render_part(part, seed=9)
+    prog = PartProgram.from_dict(program_from_sim(part, thickness_mm=3.0))
+    # the laser (or the operator) says 5 mm: the geometry uses 5, the check flags the thickness
+    r = measure_part(img, camera=truth.camera(), plane=truth.plane(), thickness_mm=5.0, part=prog)
+    by = {x.name: x for x in r.dimensions}
+    assert by["thickness"].passed is False and by["thickness"].nominal == 3.0
+    assert abs(by["L1"].value - truth.dimensions["L1"]) < 0.01
+    assert r.verdict == "fail" and any("thick" in w for w in r.warnings)
+    # trusting the program's 3 mm instead puts the upper face at the wrong height:
+    # lengths come out (H - 3) / (H - 5) too long, which the check catches
+    r3 = measure_part(img, camera=truth.camera(), plane=truth.plane(), part=prog)
+    assert r3.thickness_mm == 3.0
+    b3 = {x.name: x for x in r3.dimensions}
+    H = truth.camera_height_mm
+    assert b3["L5"].value / by["L5"].value == pytest.approx((H - 3) / (H - 5), rel=3e-4)
