@@ -34,6 +34,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 import cv2
 import numpy as np
 
@@ -152,6 +154,21 @@ def _cycles(nxt: np.ndarray):
     return label, pos
 
 
+def _below(img: np.ndarray, level: float) -> np.ndarray:
+    """uint8 mask of ``img < level`` without a float copy of an integer image."""
+    if np.issubdtype(img.dtype, np.integer):
+        info = np.iinfo(img.dtype)
+        thr = math.ceil(level) - 1  # integer v < level  <=>  v <= ceil(level) - 1
+        if thr < info.min:
+            return np.zeros(img.shape, np.uint8)
+        if thr >= info.max:
+            return np.ones(img.shape, np.uint8)
+        return (img <= img.dtype.type(thr)).view(np.uint8)
+    if not np.all(np.isfinite(img[:: max(1, img.shape[0] // 64)])):
+        raise ContourError("image has non-finite pixels")
+    return (img < level).view(np.uint8)
+
+
 def iso_contours(image: np.ndarray, level: float, *, min_area_px: float = 0.0) -> list[Contour]:
     """Closed, ordered sub-pixel contours of ``image`` at grey ``level`` (module doc).
 
@@ -172,24 +189,41 @@ def iso_contours(image: np.ndarray, level: float, *, min_area_px: float = 0.0) -
         raise ContourError(f"expected a 2-D image, got shape {img.shape}")
     if not np.isfinite(level):
         raise ContourError(f"level must be finite, got {level}")
-    f = np.asarray(img, dtype=np.float64) - float(level)
-    H0, W0 = f.shape
-    pad = max(float(np.abs(f).max()), 1.0) * 1e6
-    f = np.pad(f, 1, constant_values=pad)  # bright all round: contours close
-    H, W = f.shape
-    dark = f < 0
-    if not dark.any():
+    level = float(level)
+    H0, W0 = img.shape
+    dark0 = _below(img, level)
+    if not dark0.any():
         return []
+    # pad one bright pixel all round (as a mask; values are gathered with the pad
+    # handled below), so every contour closes
+    dark = np.zeros((H0 + 2, W0 + 2), np.uint8)
+    dark[1:-1, 1:-1] = dark0
+    H, W = dark.shape
     c0, c1 = dark[:-1, :-1], dark[:-1, 1:]
     c2, c3 = dark[1:, 1:], dark[1:, :-1]
-    case = c0.astype(np.int64) | (c1 << 1) | (c2 << 2) | (c3 << 3)
-    mixed = (case != 0) & (case != 15)
-    ci, cj = np.nonzero(mixed)
-    cs = case[ci, cj]
+    # a cell is crossed unless its 4 corners agree (cv2 on the strided views: SIMD)
+    any_dark = cv2.bitwise_or(cv2.bitwise_or(c0, c1), cv2.bitwise_or(c2, c3))
+    all_dark = cv2.bitwise_and(cv2.bitwise_and(c0, c1), cv2.bitwise_and(c2, c3))
+    mixed = cv2.findNonZero(cv2.bitwise_xor(any_dark, all_dark))
+    if mixed is None:
+        return []
+    cj, ci = mixed.reshape(-1, 2).T.astype(np.int64)
+    cs = (dark[ci, cj].astype(np.int64) | (dark[ci, cj + 1].astype(np.int64) << 1)
+          | (dark[ci + 1, cj + 1].astype(np.int64) << 2) | (dark[ci + 1, cj].astype(np.int64) << 3))
+    flat = np.ascontiguousarray(img).ravel()
+    big = 1e30  # the pad: "infinitely bright", so a crossing next to it sits on the border pixel
+
+    def fval(r, c):
+        """I - level at padded (r, c); the pad reads +big."""
+        inside = (r >= 1) & (r <= H0) & (c >= 1) & (c <= W0)
+        idx = np.where(inside, (r - 1) * W0 + (c - 1), 0)
+        return np.where(inside, flat[idx].astype(np.float64) - level, big)
+
     saddle = (cs == 5) | (cs == 10)
     if saddle.any():
-        centre = 0.25 * (f[ci, cj] + f[ci, cj + 1] + f[ci + 1, cj] + f[ci + 1, cj + 1])
-        cs = np.where(saddle & (centre < 0), cs | 16, cs)
+        si, sj = ci[saddle], cj[saddle]
+        centre = 0.25 * (fval(si, sj) + fval(si, sj + 1) + fval(si + 1, sj) + fval(si + 1, sj + 1))
+        cs[saddle] = np.where(centre < 0, cs[saddle] | 16, cs[saddle])
     # global ids of the cell's four edges
     nH = H * (W - 1)
     e_top = ci * (W - 1) + cj
@@ -206,25 +240,27 @@ def iso_contours(image: np.ndarray, level: float, *, min_area_px: float = 0.0) -
         dst.append(E[rows, seg[has, 1]])
     src = np.concatenate(src)
     dst = np.concatenate(dst)
-    # compact node ids
-    nodes, inv = np.unique(np.concatenate([src, dst]), return_inverse=True)
-    s_id, d_id = inv[: len(src)], inv[len(src):]
-    M = len(nodes)
-    if len(src) != M or np.bincount(s_id, minlength=M).max() != 1:
+    # node = segment (its vertex = the grid edge it starts on); the successor of a
+    # segment is the one starting on the edge it ends on (each edge: one in, one out)
+    M = len(src)
+    by_src = np.argsort(src, kind="stable")
+    src_sorted = src[by_src]
+    j = np.searchsorted(src_sorted, dst)
+    if np.any(j >= M) or np.any(src_sorted[np.minimum(j, M - 1)] != dst) or np.any(src_sorted[1:] == src_sorted[:-1]):
         raise ContourError("inconsistent marching-squares topology (non-finite pixels?)")
-    nxt = np.empty(M, dtype=np.int64)
-    nxt[s_id] = d_id
-    # vertex positions on their grid edges (padded coordinates)
+    nxt = by_src[j]
+    nodes = src
+    # vertex positions on their grid edges (padded coordinates): linear interpolation
     isH = nodes < nH
     xy = np.empty((M, 2))
     hi = nodes[isH]
     r, c = hi // (W - 1), hi % (W - 1)
-    fa, fb = f[r, c], f[r, c + 1]
+    fa, fb = fval(r, c), fval(r, c + 1)
     xy[isH, 0] = c + fa / (fa - fb)
     xy[isH, 1] = r
     vi = nodes[~isH] - nH
     r, c = vi // W, vi % W
-    fa, fb = f[r, c], f[r + 1, c]
+    fa, fb = fval(r, c), fval(r + 1, c)
     xy[~isH, 0] = c
     xy[~isH, 1] = r + fa / (fa - fb)
     xy -= 1.0  # undo the padding

@@ -11,21 +11,38 @@ The chain (paper 000, sec. 2)
    both thresholds are kept well above the gradient noise (robust noise estimate).
    16-bit input is scaled to 8 bit for Canny only; the refinement reads the original.
 2. **Normals**: the image gradient at each coarse pixel (5x5 Sobel), unit length,
-   pointing from dark to bright.
-3. **Sub-pixel refinement** of *every* coarse pixel ``p`` along its normal ``n``: a
-   profile ``g_k = I(p + u_k n)``, ``u_k = -R..R`` (step 1 px), is sampled by bilinear
-   interpolation (vectorised gathers, no loop per point) and one of the refiners below
-   returns the edge offset ``t``; the edge point is ``p + t n``.
+   pointing from dark to bright; and the level-line curvature ``div n`` from 5x5
+   second-derivative stencils.
+3. **Sub-pixel refinement** of *every* coarse pixel ``p`` across its edge (vectorised
+   gathers, no loop per point). Two samplings (``sampling=``):
+
+   ``"axis"`` (default)
+       the raw pixels ``g_k = I(p + k a)``, ``k = -R..R``, of the row or column ``a``
+       nearest the normal (oriented dark -> bright). No interpolation at all; a sample
+       at ``k`` lies at normal distance ``k c``, ``c = |n . a| >= 0.707``, from ``p``
+       (plus a curvature term, see the erf refiner). The edge point is ``p + t a``:
+       the crossing of that row with the edge, exact for any normal error.
+   ``"normal"``
+       ``g_k = I(p + k n)`` by bilinear interpolation (the papers' "along the gradient
+       direction"); interpolating a blurred step is not exact: up to ~0.02 px of
+       phase-dependent error for sigma ~ 1 px (measured in the tests).
+
+   One of the refiners below returns the offset ``t``. With axis sampling, two Canny
+   pixels of one staircase step measure the same row crossing; ``detect_edges`` keeps
+   one point per crossing (``unique=True``), so points have independent errors.
 
 Refiners (``refiner=``)
 -----------------------
-``"erf"`` (default)
-    Least-squares fit of the blurred-step model ``g(u) = A + B Phi((u - t) / s)``
-    (``Phi`` the standard normal CDF) with the grey levels ``A``, ``A + B`` and the blur
-    ``s`` free: the maximum-likelihood estimate under Gaussian noise for a Gaussian PSF,
-    so it reaches the Cramér–Rao bound (see ``benchmarks/bench_edges.py``).  Batched
-    Gauss–Newton, started from the moment estimate.  ``s`` is the edge's blur
-    (PSF sigma combined with pixel integration), reported as ``sigma_px``.
+``"erf"`` (default, the most accurate in ``benchmarks/bench_edges.py``)
+    Least-squares fit of the blurred-step model ``g_k = A + B Phi(d_k(t) / s)``
+    (``Phi`` the standard normal CDF, ``d_k`` the signed normal distance of sample
+    ``k`` from the edge, including the edge's curvature) with the grey levels ``A``,
+    ``A + B`` and the blur ``s`` free: the maximum-likelihood estimate under Gaussian
+    noise for a Gaussian PSF (the pixel box is absorbed in ``s``: its variance 1/12 adds
+    to the PSF's; the remaining shape difference is < 1e-4 px).  11 samples (R = 5);
+    its RMS is ~1.25x the one-row Cramér–Rao bound with the grey levels *known* (the
+    price of estimating them is 1.21x for this window).  Batched Gauss–Newton started
+    from the moment estimate.  ``s`` (PSF and pixel integration) is ``sigma_px``.
 ``"cubic"``
     Paper 000, sec. 2.2, eq. 4: least-squares cubic ``f(u) = a u^3 + b u^2 + c u + d``
     on the grey profile; the edge is its inflection ``f'' = 0``: ``u = -b / (3a)``.
@@ -49,9 +66,12 @@ disc's polarity.  Every edge point carries ``curvature`` (1/px, the divergence o
 unit normal field, positive where the dark side is convex) and ``sigma_px``;
 :func:`curvature_bias_px` gives the shift and :func:`correct_curvature` moves points by
 ``(sigma^2 / 2) kappa n``.  ``detect_edges`` does *not* apply it (a local curvature
-estimate is noisy): a circle fit should use its fitted radius with
-:func:`curvature_bias_px` (as ``benchmarks/bench_edges.py`` does), or call
-:func:`correct_curvature` with that radius.
+estimate is noisy): a circle fit should add
+``curvature_bias_px(median(sigma_px), R_fit)`` to its fitted radius (as
+``benchmarks/bench_edges.py`` does: radius bias < 0.003 px from R = 5 to 200 px), or
+call :func:`correct_curvature` with that radius before fitting.  (The erf refiner's
+curvature term is a different thing: it gives each row sample its right distance to a
+curved edge; it does not move the 50 % level.)
 
 Conventions: pixel origin at the centre of the top-left pixel (``core/camera.py``);
 ``xy`` columns are ``(x, y)`` = (column, row).
@@ -175,7 +195,7 @@ def _otsu_levels(sample: np.ndarray) -> tuple[float, float, float]:
 
 def _noise_sigma8(img8: np.ndarray) -> float:
     """Robust grey-noise sigma of an 8-bit image from horizontal pixel differences."""
-    rows = img8[:: max(1, img8.shape[0] // 256)].astype(np.int16)
+    rows = img8[:: max(1, img8.shape[0] // 64)].astype(np.int16)
     d = np.abs(np.diff(rows, axis=1)).ravel()
     med = float(np.median(d))
     return max(med / (0.6745 * np.sqrt(2.0)), 0.5)
@@ -191,7 +211,8 @@ def canny_thresholds(image: np.ndarray) -> tuple[float, float]:
     ``sqrt(12) sigma_n`` per component, so these are ~6 and ~3.5 of its sigmas).
     """
     img8, _ = _to_canny8(_as_gray(image))
-    sample = img8[::4, ::4]
+    step = max(1, int(np.sqrt(img8.size / 150_000)))
+    sample = img8[::step, ::step]
     _, dark, bright = _otsu_levels(sample)
     contrast = max(bright - dark, 1.0)
     sn = _noise_sigma8(img8)
@@ -519,7 +540,7 @@ def _fast_ndtr(z: np.ndarray, g: np.ndarray) -> np.ndarray:
 _KAPPA_STRAIGHT = 0.02  # 1/px: below this (R > 50 px) the edge is fitted as straight
 
 
-def _refine_erf(P: np.ndarray, u: np.ndarray, iters: int = 3, step: np.ndarray | None = None,
+def _refine_erf(P: np.ndarray, u: np.ndarray, iters: int = 2, step: np.ndarray | None = None,
                 kappa: np.ndarray | None = None) -> _Fit:
     """Erf fit (:func:`_fit_erf`), with the curved-edge geometry only where it matters
     (``|kappa| > 0.02``/px, radius < 50 px: the straight model is within 3e-4 px
@@ -544,7 +565,7 @@ def _refine_erf(P: np.ndarray, u: np.ndarray, iters: int = 3, step: np.ndarray |
     return _Fit(**out)
 
 
-def _fit_erf(P: np.ndarray, u: np.ndarray, iters: int = 3, step: np.ndarray | None = None,
+def _fit_erf(P: np.ndarray, u: np.ndarray, iters: int = 2, step: np.ndarray | None = None,
              kappa: np.ndarray | None = None) -> _Fit:
     """ML fit of ``A + B Phi(d_k(t) / s)``: Gauss–Newton over (A, B, t, s), batched.
 
@@ -561,8 +582,9 @@ def _fit_erf(P: np.ndarray, u: np.ndarray, iters: int = 3, step: np.ndarray | No
     growing; samples with ``dd/dv < 0.3 c`` are left out of the fit.  ``t`` is the
     edge offset along the sampling direction, ``s`` the blur along the normal.
 
-    Started from the grey-moment step (Tabatabai–Mitchell), 3 Gauss–Newton steps
-    (converged to < 1e-5 px on noise-free edges).  Arrays are laid out (K, N) and the
+    Started from the grey-moment step (Tabatabai–Mitchell), 2 Gauss–Newton steps
+    (converged: 1e-5 px on noise-free edges, and more steps change the RMS under noise
+    by < 0.1 %).  Arrays are laid out (K, N) and the
     per-sample arithmetic runs in float32 (1e-7 relative: 2e-5 grey on a 200-grey
     step, 1e-7 px); the 4x4 normal equations are solved in float64.
     """
@@ -739,11 +761,13 @@ def _unique_crossings(key: np.ndarray, pos: np.ndarray, t_abs: np.ndarray) -> np
     """
     if len(key) == 0:
         return np.zeros(0, np.intp)
-    order = np.lexsort((pos, key))
+    # one float sort key each (positions < 2^17 px, |t| < 8): cheaper than lexsort
+    kk = key.astype(np.float64) - float(key.min())
+    order = np.argsort(kk * 262144.0 + pos, kind="stable")
     k, p = key[order], pos[order]
     new = np.r_[True, (k[1:] != k[:-1]) | (np.diff(p) >= 0.5)]
     cluster = np.cumsum(new) - 1
-    best = np.lexsort((t_abs[order], cluster))
+    best = np.argsort(cluster * 16.0 + np.minimum(t_abs[order], 15.0), kind="stable")
     first = np.r_[True, cluster[best][1:] != cluster[best][:-1]]
     return np.sort(order[best[first]])
 
