@@ -221,3 +221,41 @@ def test_bad_input_raises_value_errors():
     with pytest.raises(EdgeError):
         detect_edges(img, roi=(0, 0, 0, 5))
     assert issubclass(EdgeError, ValueError)
+
+
+def test_refine_edges_keeps_rows_with_nan_when_asked():
+    img, n = render_edge((40, 40), 0.0, (20.3, 20.0), 1.0)
+    start = np.array([[20.0, 20.0], [20.0, 1.0], [5.0, 20.0]])  # on edge, at border, far off
+    ep = refine_edges(img, start, np.tile(n, (3, 1)), drop_failed=False)
+    assert len(ep) == 3
+    assert abs(ep.xy[0, 0] - 20.3) < 0.001
+    assert np.isnan(ep.xy[1]).all()  # too close to the border for a profile
+    assert np.isnan(ep.xy[2]).all()  # no edge within the window
+    assert len(refine_edges(img, start, np.tile(n, (3, 1)))) == 1
+
+
+def test_chains_label_separate_edges_and_unique_keeps_one_point_per_row():
+    img = render_disc((80, 80), (25.2, 40.1), 10.0, 1.0) + render_disc((80, 80), (56.7, 39.6), 10.0, 1.0) - 230.0
+    ep = detect_edges(img, chains=True)
+    left = ep.xy[:, 0] < 40
+    assert set(np.unique(ep.chain[left])).isdisjoint(np.unique(ep.chain[~left]))
+    assert np.all(ep.chain >= 0)
+    # one point per row/column crossing: no two points of one row closer than 0.5 px
+    horiz = np.abs(ep.normal[:, 0]) >= np.abs(ep.normal[:, 1])
+    for sel, line, along in ((horiz, 1, 0), (~horiz, 0, 1)):
+        key = ep.pixel[sel, line]
+        pos = ep.xy[sel, along]
+        o = np.lexsort((pos, key))
+        same = (np.diff(key[o]) == 0) & (np.diff(pos[o]) < 0.5)
+        assert not same.any()
+    assert len(detect_edges(img, unique=False)) > len(ep)
+
+
+def test_local_curvature_correction_moves_points_outward_by_sigma2_over_2r():
+    c = np.array([30.2, 29.7])
+    img = render_disc((60, 60), c, 15.0, 1.0)
+    ep = detect_edges(img)
+    fixed = correct_curvature(ep)  # each point's own curvature estimate
+    r0 = np.hypot(*(ep.xy - c).T).mean()
+    r1 = np.hypot(*(fixed.xy - c).T).mean()
+    assert abs(r1 - 15.0) < 0.01 < abs(r0 - 15.0)

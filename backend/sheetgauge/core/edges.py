@@ -164,7 +164,8 @@ def _to_canny8(img: np.ndarray) -> tuple[np.ndarray, float]:
     """The 8-bit image Canny runs on, and the factor from input grey to its grey."""
     if img.dtype == np.uint8:
         return img, 1.0
-    sub = img[::4, ::4]
+    st = max(1, int(np.sqrt(img.size / 150_000)))
+    sub = img[::st, ::st]
     top = float(np.percentile(sub, 99.9))
     lo = float(min(0.0, sub.min()))
     if not np.isfinite(top) or top <= lo:
