@@ -52,3 +52,25 @@ def test_hole_with_opposite_orientation_is_subtracted_and_triangle_cells_exact()
     tri = orient(np.array([[-0.5, -0.5], [9.5, -0.5], [9.5, 9.5]]))
     c = polygon_coverage([tri], (10, 10))
     assert np.allclose(np.diag(c), 0.5, atol=1e-12)
+
+
+def test_blurred_coverage_equals_supersampled_psf_and_pixel_integration():
+    """The exact PSF ⊗ box quadrature against brute force: a 16x finer exact coverage,
+    a sampled Gaussian at that scale, then 16x16 box sums (error ~ 1e-5 at this scale)."""
+    import cv2
+
+    from sheetgauge.sim.raster import blurred_coverage
+    from sheetgauge.sim.synthetic import disc_polygon
+
+    s, sigma, size = 16, 0.9, 32
+    center, radius = np.array([15.3, 16.1]), 7.0
+    fine = polygon_coverage([orient(disc_polygon(center * s + (s - 1) / 2, radius * s, 0.5))], (size * s, size * s))
+    k = 2 * int(np.ceil(6 * sigma * s)) + 1
+    fine = cv2.GaussianBlur(fine, (k, k), sigma * s, borderType=cv2.BORDER_CONSTANT)
+    brute = fine.reshape(size, s, size, s).sum(axis=(1, 3)) / s**2
+    exact = blurred_coverage([orient(disc_polygon(center, radius))], (size, size), sigma)
+    assert np.max(np.abs(exact - brute)) < 1e-4
+    # and a sampled Gaussian on the 1x box coverage is measurably worse (the reason for it)
+    naive = cv2.GaussianBlur(polygon_coverage([orient(disc_polygon(center, radius))], (size, size)), (11, 11), sigma,
+                             borderType=cv2.BORDER_CONSTANT)
+    assert np.max(np.abs(naive - brute)) > 1e-3

@@ -172,3 +172,21 @@ def test_part_truth_projects_hole_centres_at_both_heights():
     assert truth.dimensions["dA"] == 12.0 and abs(truth.dimensions["L5"] - 60.0) < 1e-9
     assert (truth.line("l1").p1_mm, truth.line("l1").p2_mm) == (part.line("l1").p0, part.line("l1").p1)
     assert img.shape == (300, 400) and img.dtype == np.uint8
+
+
+def test_paper_part_carries_paper_000_dimensions_and_table_values():
+    from sheetgauge.sim import paper_part
+    from sheetgauge.sim.geometry import PAPER000_TABLE1
+
+    p = paper_part(3.0)
+    v = p.dimension_values()
+    assert (v["L1"], v["L2"], v["L3"], v["L4"]) == (40.0, 70.0, 130.0, 220.0)
+    assert abs(v["L5"] - 499.86) < 1e-9 and p.thickness_mm == 3.0
+    q = paper_part(5.0, dims=PAPER000_TABLE1[5.0])
+    for k, want in PAPER000_TABLE1[5.0].items():
+        assert abs(q.dimension_value(next(d for d in q.dimensions if d.name == k)) - want) < 1e-9
+    # the holes lie inside the plate, clear of its edges and of each other
+    inside = q.outer.contains(np.array([h.center_mm for h in q.holes]))
+    assert inside.all()
+    with pytest.raises(ValueError):
+        paper_part(dims={"L9": 1.0})

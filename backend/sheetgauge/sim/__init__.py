@@ -11,7 +11,7 @@ See the module docstrings for the maths: ``raster`` (exact area coverage), ``sce
 (circle grids, ring-coded boards), ``synthetic`` (straight edges and discs).
 """
 
-from .geometry import Arc, CircleHole, Contour, Dimension, Line, Part, SlotHole, paper_part, rounded_polygon, small_part
+from .geometry import PAPER000_TABLE1, Arc, CircleHole, Contour, Dimension, Line, Part, SlotHole, paper_part, rounded_polygon, small_part
 from .laser import Laser, LaserTruth, laser_hit, render_laser
 from .raster import polygon_coverage
 from .scene import PartLayers, PartTruth, SurfaceGreys, part_layers, part_truth, render_part
@@ -27,5 +27,5 @@ __all__ = [
     "default_plane", "expose", "fit_ellipse", "laser_hit", "load_truth", "paper_part", "part_layers",
     "part_truth", "polygon_coverage", "render_laser", "render_part", "rounded_polygon", "save", "small_part",
     "DiscTruth", "EdgeTruth", "render_disc", "render_edge", "CircleGridTarget", "CodedBoard", "CodedTarget",
-    "TargetTruth", "render_target", "target_from_dict", "target_pose",
+    "TargetTruth", "render_target", "target_from_dict", "target_pose", "PAPER000_TABLE1",
 ]

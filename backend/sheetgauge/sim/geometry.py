@@ -39,6 +39,7 @@ __all__ = [
     "rounded_polygon",
     "paper_part",
     "small_part",
+    "PAPER000_TABLE1",
 ]
 
 _TAU = 2.0 * math.pi
@@ -548,7 +549,15 @@ class Part:
 # -- factories ---------------------------------------------------------------------------
 
 
-def paper_part(thickness_mm: float = 0.0, width_mm: float = 499.86) -> Part:
+# paper 000, Table 1: "standard values" (mm) of L1..L5 of the 1, 3 and 5 mm parts
+PAPER000_TABLE1: dict[float, dict[str, float]] = {
+    1.0: {"L1": 39.990, "L2": 70.006, "L3": 129.99, "L4": 219.960, "L5": 499.870},
+    3.0: {"L1": 39.968, "L2": 69.942, "L3": 129.98, "L4": 219.951, "L5": 499.86},
+    5.0: {"L1": 39.995, "L2": 69.980, "L3": 129.978, "L4": 219.932, "L5": 499.860},
+}
+
+
+def paper_part(thickness_mm: float = 0.0, width_mm: float = 499.86, dims: dict[str, float] | None = None) -> Part:
     """A part like paper 000's Fig. 2: a ~500 x 440 mm plate with straight edges, a
     rounded and a chamfered corner, a notch, eight holes A..H, a centre hole and a slot.
 
@@ -556,7 +565,17 @@ def paper_part(thickness_mm: float = 0.0, width_mm: float = 499.86) -> Part:
     L3 = |CE| (130 mm), L4 = |FH| (220 mm) hole-centre distances and L5 = the distance
     between the straight edges l1 (left) and l2 (right) (``width_mm``, 499.86 mm); plus
     the diameters dA, dC, dF, dO. Coordinates: part centre at the origin.
+
+    ``dims`` overrides L1..L5 (e.g. ``PAPER000_TABLE1[3.0]``, the paper's standard
+    values of its 3 mm part): B, D, E, H move so that the distances are exactly these.
     """
+    d = {"L1": 40.0, "L2": 70.0, "L3": 130.0, "L4": 220.0, "L5": width_mm}
+    if dims:
+        unknown = set(dims) - set(d)
+        if unknown:
+            raise ValueError(f"paper_part: unknown dimensions {sorted(unknown)}")
+        d.update({k: float(v) for k, v in dims.items()})
+    width_mm = d["L5"]
     hw, hh = 0.5 * width_mm, 220.0
     # counter-clockwise from the bottom-left corner; notch in the top edge; chamfer top-left
     verts = [
@@ -583,13 +602,13 @@ def paper_part(thickness_mm: float = 0.0, width_mm: float = 499.86) -> Part:
                 lines["l2"] = i
     holes = (
         CircleHole("A", (-190.0, -150.0), 16.0),
-        CircleHole("B", (-150.0, -150.0), 16.0),
+        CircleHole("B", (-190.0 + d["L1"], -150.0), 16.0),
         CircleHole("C", (-150.0, 100.0), 25.0),
-        CircleHole("D", (-80.0, 100.0), 25.0),
-        CircleHole("E", (-150.0, -30.0), 20.0),
+        CircleHole("D", (-150.0 + d["L2"], 100.0), 25.0),
+        CircleHole("E", (-150.0, 100.0 - d["L3"]), 20.0),
         CircleHole("F", (-20.0, -170.0), 12.0),
         CircleHole("G", (90.0, -170.0), 12.0),
-        CircleHole("H", (200.0, -170.0), 12.0),
+        CircleHole("H", (-20.0 + d["L4"], -170.0), 12.0),
         CircleHole("O", (0.0, 0.0), 60.0),
         SlotHole("S1", (150.0, 60.0), 60.0, 20.0, 30.0),
     )
