@@ -116,13 +116,27 @@ def browser_context(tmp_path_factory):
         ctx.close()
 
 
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    rep = outcome.get_result()
+    setattr(item, f"rep_{rep.when}", rep)
+
+
 @pytest.fixture
-def page(browser_context, server):
+def page(browser_context, server, request):
     pg = browser_context.new_page()
     errors: list[str] = []
     pg.on("pageerror", lambda e: errors.append(str(e)))
     pg.errors = errors
     yield pg
+    rep = getattr(request.node, "rep_call", None)
+    if rep is not None and rep.failed:  # what the page showed when the test failed
+        SHOTS.mkdir(parents=True, exist_ok=True)
+        try:
+            pg.screenshot(path=str(SHOTS / f"FAILED-{request.node.name}.png"))
+        except Exception:  # noqa: BLE001 - best effort only
+            pass
     pg.close()
     assert not errors, f"uncaught errors in the page: {errors}"
 
@@ -170,6 +184,10 @@ def sim_images(tmp_path_factory):
     img, truth = st.render_part(small_part(0.0), seed=3)
     out = {"truth": truth, "station": st, "part": d / "small_part.png"}
     cv2.imwrite(str(out["part"]), img)
+    # the same part again, placed a little differently (a second sample for trends)
+    img2, _ = st.render_part(small_part(0.0), offset_mm=(1.5, -1.0), rotation_deg=2.0, seed=4)
+    out["part2"] = d / "small_part_2.png"
+    cv2.imwrite(str(out["part2"]), img2)
     tgt = target_from_dict(GRID)
     out["poses"] = []
     for i, kw in enumerate(POSES):

@@ -31,7 +31,7 @@ function metaList(rec) {
     ['record', rec.id],
     ['measured', fmtTime(rec.created_at)],
     ['by', by ? (typeof by === 'object' ? `${by.name || ''} (${by.role || ''})` : by) : '—'],
-    ['part', rec.part_name || rec.part_id || 'none'],
+    ['part', rec.part_id ? h('a', { href: `#/parts/${encodeURIComponent(rec.part_id)}`, 'data-part-id': rec.part_id }, rec.part_name || shortId(rec.part_id), rec.part_version ? ` v${rec.part_version}` : '') : 'none'],
     ['serial', rec.serial_number || '—'],
     ['station', rec.station || '—'],
     ['calibration', rec.calibration_id ? h('a', { href: `#/calibration/${rec.calibration_id}` }, shortId(rec.calibration_id)) : (rec.units === 'px' ? 'none (pixels)' : '—')],
@@ -75,7 +75,7 @@ export function dimensionTable(rec, onPick) {
       h('td', chip(st)));
   });
   return h('table.grid.dims', { 'data-testid': 'dimensions' },
-    h('thead', h('tr', ['dimension', `value ${units}`, 'nominal', 'tolerance', 'deviation', 'u (1σ)', 'state'].map((t) => h('th', t)))),
+    h('thead', h('tr', ['dimension', `value ${units}`, 'nominal', 'tol.', 'dev.', 'u (1σ)', 'state'].map((t) => h('th', t)))),
     h('tbody', body));
 }
 
@@ -123,6 +123,8 @@ export async function renderMeasurement(container, rec, { extra } = {}) {
   if (warnings.length) side.append(h('div.warnings', { 'data-testid': 'warnings' }, h('b', 'Warnings'), h('ul', warnings.map((w) => h('li', w)))));
   side.append(layerToggles(viewer, counts), h('h3', 'Dimensions'), table, featureTables(rec), h('h3', 'Record'), metaList(rec));
   if (extra) side.append(extra);
+  const partLink = side.querySelector('a[data-part-id]');
+  if (partLink) api(`/parts/${encodeURIComponent(rec.part_id)}`).then((p) => { partLink.firstChild.textContent = p.name; }).catch(() => {});
   try {
     const url = await blobUrl(`/measurements/${encodeURIComponent(rec.id)}/image`);
     await viewer.open(url);

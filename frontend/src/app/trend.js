@@ -23,7 +23,7 @@ export function trendChart(host, t, name) {
     title: `${name}: trend`,
     width,
     height: 320,
-    scales: { x: { time: true }, y: { range: () => (all.length ? [Math.min(...all) - pad, Math.max(...all) + pad] : [0, 1]) } },
+    scales: { x: { time: true, range: (u, mn, mx) => { const p = Math.max(1, (mx - mn) * 0.04); return [mn - p, mx + p]; } }, y: { range: () => (all.length ? [Math.min(...all) - pad, Math.max(...all) + pad] : [0, 1]) } },
     series: [
       {},
       { label: 'upper limit', stroke: COLORS.fail, dash: [6, 4], width: 1, points: { show: false } },

@@ -272,20 +272,38 @@ export class OverlayViewer {
     ctx.font = '600 12px system-ui, sans-serif';
     ctx.textBaseline = 'middle';
     const seen = new Set();
+    const placed = [];
+    const W = this.canvas.width / dpr; const H = this.canvas.height / dpr;
+    const overlaps = (r) => placed.some((q) => r[0] < q[2] && r[2] > q[0] && r[1] < q[3] && r[3] > q[1]);
     for (const it of labels) {
       if (seen.has(it)) continue;
       seen.add(it);
-      const at = it.labelAt || (it.type === 'circle' ? [it.c[0] + it.r * 0.72, it.c[1] - it.r * 0.72] : [(it.a[0] + it.b[0]) / 2, (it.a[1] + it.b[1]) / 2]);
-      const x = ox + (at[0] + HALF) * s; const y = oy + (at[1] + HALF) * s;
-      if (x < -200 || y < -20 || x > this.canvas.width / dpr + 200 || y > this.canvas.height / dpr + 20) continue;
       const w = ctx.measureText(it.label).width + 8;
+      // candidate anchors along the dimension line (or round the circle); first free one wins
+      const cands = [];
+      if (it.labelAt) cands.push(it.labelAt);
+      else if (it.type === 'circle') cands.push([it.c[0] + it.r * 0.72, it.c[1] - it.r * 0.72]);
+      else for (const t of [0.5, 0.3, 0.7, 0.15, 0.85]) cands.push([it.a[0] + t * (it.b[0] - it.a[0]), it.a[1] + t * (it.b[1] - it.a[1])]);
+      let x = 0; let y = 0; let rect = null;
+      for (const at of cands) {
+        for (const dy of [0, -20, 20]) {
+          x = ox + (at[0] + HALF) * s; y = oy + (at[1] + HALF) * s + dy;
+          rect = [x - w / 2, y - 9, x + w / 2, y + 9];
+          if (!overlaps(rect)) break;
+          rect = null;
+        }
+        if (rect) break;
+      }
+      if (!rect) { const at = cands[0]; x = ox + (at[0] + HALF) * s; y = oy + (at[1] + HALF) * s; rect = [x - w / 2, y - 9, x + w / 2, y + 9]; }
+      if (rect[2] < -50 || rect[3] < -20 || rect[0] > W + 50 || rect[1] > H + 20) continue;
+      placed.push(rect);
       ctx.fillStyle = 'rgba(20,22,26,0.82)';
-      ctx.fillRect(x - w / 2, y - 9, w, 18);
+      ctx.fillRect(rect[0], rect[1], w, 18);
       ctx.strokeStyle = it.color;
       ctx.lineWidth = 1;
-      ctx.strokeRect(x - w / 2 + 0.5, y - 8.5, w - 1, 17);
+      ctx.strokeRect(rect[0] + 0.5, rect[1] + 0.5, w - 1, 17);
       ctx.fillStyle = it.labelColor || '#fff';
-      ctx.fillText(it.label, x - w / 2 + 4, y + 0.5);
+      ctx.fillText(it.label, rect[0] + 4, y + 0.5);
     }
     if (this.flash && this.flash.until > performance.now()) this.requestDraw();
     this.status.textContent = `${this.cursorText || ''}  zoom ${s.toFixed(s < 1 ? 3 : 2)}×`;

@@ -57,9 +57,8 @@ export async function render(root, segs, params, session) {
     current = await renderMeasurement(out, rec);
   };
 
-  async function follow(rec) {
+  async function follow(rec, t0 = performance.now()) {
     prog.el.hidden = false;
-    const t0 = performance.now();
     prog.update(rec, 0);
     history.replaceState(null, '', `#/measure/${encodeURIComponent(rec.id)}`);
     if (rec.status !== 'done' && rec.status !== 'failed') {
@@ -83,9 +82,10 @@ export async function render(root, segs, params, session) {
     go.disabled = true; cap.disabled = true;
     prog.el.hidden = false;
     prog.uploading(file.files[0]);
+    const t0 = performance.now();
     try {
       const rec = await api('/measurements', { form: fd });
-      await follow(rec);
+      await follow(rec, t0);
     } catch (err) {
       if (err.name !== 'AbortError') { prog.el.hidden = true; msg.append(errorBox(err, 'Measurement not started')); }
     } finally { go.disabled = false; cap.disabled = false; }
@@ -102,10 +102,11 @@ export async function render(root, segs, params, session) {
     go.disabled = true; cap.disabled = true;
     prog.el.hidden = false;
     prog.uploading(null);
+    const t0 = performance.now();
     try {
       const res = await api('/captures', { form: fd });
       const m = res.measurement || (res.measurement_id ? { id: res.measurement_id, status: 'queued' } : res);
-      await follow(m);
+      await follow(m, t0);
     } catch (err) {
       if (err.name !== 'AbortError') { prog.el.hidden = true; msg.append(errorBox(err, 'Capture failed')); }
     } finally { go.disabled = false; cap.disabled = false; }

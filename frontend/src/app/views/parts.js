@@ -67,8 +67,8 @@ function collectGeometry(prog) {
     if (typeof o !== 'object') return;
     const c = o.center || o.centre;
     const r = o.radius ?? (o.diameter !== undefined ? o.diameter / 2 : undefined);
-    if (c && r !== undefined && o.start_angle !== undefined) g.arcs.push({ c, r, a0: o.start_angle, a1: o.end_angle, id: o.id });
-    else if (c && r !== undefined) g.circles.push({ c, r, id: o.id });
+    if (c && r !== undefined && o.start_angle !== undefined) g.arcs.push({ c, r, a0: o.start_angle, a1: o.end_angle, ccw: o.ccw !== false, id: o.name ?? o.id });
+    else if (c && r !== undefined) g.circles.push({ c, r, id: o.name ?? o.id });
     else if ((o.p1 && o.p2) || (o.start && o.end && Array.isArray(o.start))) g.lines.push({ a: o.p1 || o.start, b: o.p2 || o.end, id: o.id });
     else if (Array.isArray(o.points) && o.points.length && Array.isArray(o.points[0])) g.polys.push({ pts: o.points, closed: o.closed !== false, id: o.id });
     for (const [k, v] of Object.entries(o)) if (k !== 'dimensions' && typeof v === 'object') visit(v, depth + 1);
@@ -94,12 +94,21 @@ function drawing(prog) {
   const label = (p, text) => root.append(s('text', { x: p[0], y: -p[1], 'font-size': sw * 14, fill: '#e6edf3', 'text-anchor': 'middle' }, text));
   for (const c of g.circles) { gEl.append(s('circle', { cx: c.c[0], cy: c.c[1], r: c.r })); if (c.id !== undefined) label([c.c[0], c.c[1] - sw * 5], c.id); }
   for (const l of g.lines) gEl.append(s('line', { x1: l.a[0], y1: l.a[1], x2: l.b[0], y2: l.b[1] }));
+  // named straight edges of the outer contour ({"lines": {"E1": index, ...}})
+  if (prog.lines && Array.isArray(prog.outer)) {
+    for (const [nm, idx] of Object.entries(prog.lines)) {
+      const e = prog.outer[idx];
+      if (e && e.start && e.end) label([(e.start[0] + e.end[0]) / 2, (e.start[1] + e.end[1]) / 2 + sw * 4], nm);
+    }
+  }
   for (const a of g.arcs) {
     const rad = (d) => (d * Math.PI) / 180;
     const p0 = [a.c[0] + a.r * Math.cos(rad(a.a0)), a.c[1] + a.r * Math.sin(rad(a.a0))];
     const p1 = [a.c[0] + a.r * Math.cos(rad(a.a1)), a.c[1] + a.r * Math.sin(rad(a.a1))];
-    let sweep = a.a1 - a.a0; if (sweep < 0) sweep += 360;
-    gEl.append(s('path', { d: `M ${p0[0]} ${p0[1]} A ${a.r} ${a.r} 0 ${sweep > 180 ? 1 : 0} 1 ${p1[0]} ${p1[1]}` }));
+    // ccw arcs run from start to end with increasing angle (sweep-flag 1 in the un-flipped frame)
+    let sweep = ((a.a1 - a.a0) % 360 + 360) % 360 || 360;
+    if (!a.ccw) sweep = 360 - sweep || 360;
+    gEl.append(s('path', { d: `M ${p0[0]} ${p0[1]} A ${a.r} ${a.r} 0 ${sweep > 180 ? 1 : 0} ${a.ccw ? 1 : 0} ${p1[0]} ${p1[1]}` }));
   }
   for (const p of g.polys) gEl.append(s(p.closed ? 'polygon' : 'polyline', { points: p.pts.map((q) => q.join(',')).join(' ') }));
   return root;
