@@ -124,6 +124,9 @@ def fit_circle_algebraic(xy: np.ndarray) -> tuple[np.ndarray, float]:
     q = pts - m
     s = np.sqrt((q**2).sum(axis=1).mean()) or 1.0
     q = q / s
+    sv = np.linalg.svd(q, compute_uv=False)
+    if sv[-1] < 1e-9 * sv[0]:
+        raise FitError("degenerate points for a circle (collinear)")
     A = np.column_stack([q, np.ones(len(q))])
     b = -(q**2).sum(axis=1)
     sol, *_ = np.linalg.lstsq(A, b, rcond=None)

@@ -119,25 +119,31 @@ def locate_laser_spot(image: np.ndarray, *, min_contrast: float | None = None) -
     ys, xs = np.nonzero(comp)
     r = max(3, int(np.ceil(2.5 * max(np.ptp(xs), np.ptp(ys)) / 2 + 3)))
     h, w = img.shape
-    ya, yb = max(0, y0 - r), min(h, y0 + r + 1)
-    xa, xb = max(0, x0 - r), min(w, x0 + r + 1)
+    ya, yb = max(0, y0 - 2 * r), min(h, y0 + 2 * r + 1)
+    xa, xb = max(0, x0 - 2 * r), min(w, x0 + 2 * r + 1)
     win = img[ya:yb, xa:xb]
     border = np.concatenate([win[0], win[-1], win[:, 0], win[:, -1]])
     bg = float(np.median(border))
     v = win - bg
     pk = float(v.max())
-    sel = v > 0.2 * pk
-    n_sel, lab2 = cv2.connectedComponents(sel.astype(np.uint8), connectivity=8)
-    cy, cx = y0 - ya, x0 - xa
-    sel = lab2 == lab2[cy, cx]
-    wts = np.where(sel, v, 0.0)
-    W = wts.sum()
-    if W <= 0:
-        raise LaserSpotError("laser spot has no signal above the background")
     gy, gx = np.mgrid[ya:yb, xa:xb]
-    mx = float((wts * gx).sum() / W)
-    my = float((wts * gy).sum() / W)
-    size = float(np.sqrt((wts * ((gx - mx) ** 2 + (gy - my) ** 2)).sum() / W))
+    # centroid of I - background over a circular window centred on the current
+    # estimate (symmetric, so unbiased for a symmetric spot), iterated
+    mx, my = float(x0), float(y0)
+    rad = float(r)
+    sel = np.zeros_like(v, bool)
+    for _ in range(6):
+        sel = (gx - mx) ** 2 + (gy - my) ** 2 <= rad * rad
+        wts = np.where(sel, v, 0.0)
+        W = wts.sum()
+        if W <= 0:
+            raise LaserSpotError("laser spot has no signal above the background")
+        nx, ny = float((wts * gx).sum() / W), float((wts * gy).sum() / W)
+        done = abs(nx - mx) + abs(ny - my) < 1e-4
+        mx, my = nx, ny
+        if done:
+            break
+    size = float(np.sqrt(max((wts * ((gx - mx) ** 2 + (gy - my) ** 2)).sum() / W, 0.0)))
     sat = bool((win[sel] >= 0.999 * full).any())
     return LaserSpot(np.array([mx, my]), pk, bg, int(sel.sum()), size, sat)
 
