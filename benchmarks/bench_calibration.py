@@ -1,0 +1,351 @@
+"""Calibration benchmark: paper 001's coded-target simulations and a full synthetic
+calibration (circle grid and coded board) against the simulator's exact truth.
+
+Part A reproduces paper 001, sec. 3.2 with its own parameters: f/dx = f/dy = 800,
+u0 = v0 = 400, T = [0, 0, 800] mm, the target at the world origin (so its centre
+projects to (400, 400) exactly), images rendered at 8x (6400 px) by point sampling,
+blurred by a Gaussian of sigma 7.5 (fine) px and block-averaged 8x8 down to 800 x 800.
+(The paper's 511x511 kernel is truncated here at +-5 sigma = 77 taps: the weights beyond
+are below 1e-6.) Noise (Fig. 7) is Gaussian with the paper's sigma read as a fraction
+of the 8-bit full scale (0.05 -> 12.75 grey levels); images are quantised to 8 bits.
+Only the area around the target is rendered. The error is the distance of the centre
+to (400, 400); with noise, the maximum over 20 noise draws as in the paper.
+
+Part B renders >= 12 poses of a 7x7 circle grid and of a ring-coded board with the
+station simulator (``sheetgauge.sim``: 3296 x 2472, 28 mm lens like paper 000, 1 grey
+level of read noise), calibrates, and compares with the truth.
+
+Run: ``python benchmarks/bench_calibration.py`` (``--quick`` for a shorter run).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+from scipy.spatial import cKDTree
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _results import md_table, write_section  # noqa: E402
+
+from sheetgauge.core.calibration import calibrate  # noqa: E402
+from sheetgauge.core.camera import project_plane_points  # noqa: E402
+from sheetgauge.core.targets.codes import code_bits, sector_index  # noqa: E402
+from sheetgauge.core.targets.coded import detect_coded_targets  # noqa: E402
+
+QUICK = "--quick" in sys.argv
+
+# ------------------------------------------------------------------------------------
+# Part A: paper 001, sec. 3.2
+
+
+def _rot(ax: float, ay: float, az: float) -> np.ndarray:
+    R = lambda v: cv2.Rodrigues(np.asarray(v, dtype=np.float64))[0]  # noqa: E731
+    return R([ax, 0, 0]) @ R([0, ay, 0]) @ R([0, 0, az])
+
+
+def render_p001(R, rc, ri, ro, code, f=800.0, u0=400.0, v0=400.0, T=(0, 0, 800.0), up=8, sigma=7.5, grey=(20.0, 230.0)):
+    """Paper 001's simulated image of one coded target at the world origin (float, 800x800)."""
+    K = np.array([[f, 0, u0], [0, f, v0], [0, 0, 1]])
+    H = K @ np.column_stack([R[:, 0], R[:, 1], np.asarray(T, float)])
+    t = np.linspace(0, 2 * np.pi, 720)
+    q = np.column_stack([ro * np.cos(t), ro * np.sin(t), np.ones_like(t)]) @ H.T
+    q = q[:, :2] / q[:, 2:]
+    pad = 6
+    u_lo, v_lo = np.floor(q.min(0)).astype(int) - pad
+    u_hi, v_hi = np.ceil(q.max(0)).astype(int) + pad
+    nu, nv = u_hi - u_lo + 1, v_hi - v_lo + 1
+    Hi = np.linalg.inv(H)
+    bits = np.array(code_bits(code))
+    fine = np.zeros((nv * up, nu * up), np.float32)
+    uu = u_lo + (np.arange(nu * up) + 0.5) / up - 0.5  # fine pixel centres, coarse px units
+    for r0 in range(0, nv * up, 512):
+        vv = v_lo + (np.arange(r0, min(nv * up, r0 + 512)) + 0.5) / up - 0.5
+        U, V = np.meshgrid(uu, vv)
+        W = Hi[2, 0] * U + Hi[2, 1] * V + Hi[2, 2]
+        X = (Hi[0, 0] * U + Hi[0, 1] * V + Hi[0, 2]) / W
+        Y = (Hi[1, 0] * U + Hi[1, 1] * V + Hi[1, 2]) / W
+        rr = np.hypot(X, Y)
+        ins = (rr < rc) | ((rr >= ri) & (rr < ro) & bits[sector_index(np.arctan2(Y, X))])
+        fine[r0 : r0 + len(vv)] = np.where(ins, grey[1], grey[0])
+    k = 2 * int(np.ceil(5 * sigma)) + 1
+    fine = cv2.GaussianBlur(fine, (k, k), sigma, borderType=cv2.BORDER_REPLICATE)
+    low = fine.reshape(nv, up, nu, up).mean(axis=(1, 3))
+    img = np.full((int(2 * v0), int(2 * u0)), grey[0], np.float32)
+    a0, b0 = max(0, v_lo), max(0, u_lo)
+    a1, b1 = min(img.shape[0], v_hi + 1), min(img.shape[1], u_hi + 1)
+    img[a0:a1, b0:b1] = low[a0 - v_lo : a1 - v_lo, b0 - u_lo : b1 - u_lo]
+    return img, np.array([u0, v0])
+
+
+CODES = [297, 5, 21, 85, 341, 1365, 603, 925, 111, 1471, 43, 173, 747]
+
+
+def _measure(img_f: np.ndarray, true_c: np.ndarray, code: int, noise: float, draws: int, seed: int):
+    """Max centre errors (radial, ellipse) over noise draws; decode success count."""
+    rng = np.random.default_rng(seed)
+    er, ee, ok, methods = [], [], 0, set()
+    for _ in range(draws):
+        im = img_f + (rng.normal(0, noise * 255.0, img_f.shape).astype(np.float32) if noise > 0 else 0)
+        im8 = np.clip(np.rint(im), 0, 255).astype(np.uint8)
+        res = detect_coded_targets(im8)
+        good = [r for r in res if r.code == code]
+        if len(res) == 1 and good:
+            ok += 1
+            r = good[0]
+            methods.add(r.method)
+            er.append(np.linalg.norm(np.array(r.center_px) - true_c))
+            ee.append(np.linalg.norm(np.array(r.ellipse_center_px) - true_c))
+    return (max(er) if er else float("nan")), (max(ee) if ee else float("nan")), ok, methods
+
+
+def part_a() -> tuple[str, dict]:
+    lines = []
+    summary = {}
+    # Fig. 4: rotations 0.8 / 0.5 / 0.5 rad, radii 60/120/180 mm as printed in sec. 3.2
+    t0 = time.time()
+    img, c = render_p001(_rot(0.8, 0.5, 0.5), 20, 40, 80, 297)
+    er, ee, ok, m = _measure(img, c, 297, 0.0, 1, 0)
+    lines.append(
+        "Fig. 4 case (rotation x 0.8, y 0.5, z 0.5 rad; radii 20/40/80 mm): radial "
+        f"{er:.4f} px, ellipse {ee:.4f} px, decoded {ok}/1."
+    )
+    # Fig. 9: rotation about y
+    rows = []
+    thetas = np.round(np.arange(0, 1.2001, 0.1 if not QUICK else 0.3), 3)
+    worst_rad_9, all_ok = 0.0, True
+    for k, th in enumerate(thetas):
+        code = CODES[k % len(CODES)]
+        img, c = render_p001(_rot(0, th, 0), 20, 40, 80, code)
+        er, ee, ok, m = _measure(img, c, code, 0.0, 1, k)
+        all_ok &= ok == 1
+        worst_rad_9 = max(worst_rad_9, er if np.isfinite(er) else 9.9)
+        rows.append([f"{th:.1f}", code, f"{er:.4f}", f"{ee:.4f}", "< 0.05", "grows with angle", f"{ok}/1", ",".join(sorted(m))])
+    lines.append("\n### Fig. 9: centre error vs rotation about y (radii 20/40/80 mm, no noise)\n")
+    lines.append(
+        md_table(
+            ["θ (rad)", "code", "radial (px)", "ellipse (px)", "paper radial", "paper ellipse", "decoded", "method"], rows
+        )
+    )
+    summary["fig9_radial_max"] = worst_rad_9
+    # Fig. 10: radius scaled, y 0.5 rad
+    rows = []
+    radii = np.arange(10, 60.01, 5 if not QUICK else 25)
+    worst_rad_10 = 0.0
+    for k, r in enumerate(radii):
+        code = CODES[(k + 3) % len(CODES)]
+        img, c = render_p001(_rot(0, 0.5, 0), r, 2 * r, 4 * r, code)
+        er, ee, ok, m = _measure(img, c, code, 0.0, 1, 100 + k)
+        all_ok &= ok == 1
+        if r >= 15:
+            worst_rad_10 = max(worst_rad_10, er if np.isfinite(er) else 9.9)
+        rows.append([f"{r:.0f}", code, f"{er:.4f}", f"{ee:.4f}", "≈ 0.1" if r == 10 else "< 0.05", "grows with radius", f"{ok}/1"])
+    lines.append("\n### Fig. 10: centre error vs central radius r (ring 2r–4r, y 0.5 rad, no noise)\n")
+    lines.append(md_table(["r (mm)", "code", "radial (px)", "ellipse (px)", "paper radial", "paper ellipse", "decoded"], rows))
+    summary["fig10_radial_max_r15"] = worst_rad_10
+    # Fig. 7: noise
+    rows = []
+    noises = np.round(np.arange(0, 0.0501, 0.005 if not QUICK else 0.025), 4)
+    draws = 20 if not QUICK else 5
+    img, c = render_p001(_rot(0, 0.5, 0), 20, 40, 80, 297)
+    worst7 = {}
+    n_ok, n_all = 0, 0
+    for k, s in enumerate(noises):
+        er, ee, ok, m = _measure(img, c, 297, float(s), draws if s > 0 else 1, 200 + k)
+        n_ok += ok
+        n_all += draws if s > 0 else 1
+        worst7[float(s)] = er
+        rows.append([f"{s:.3f}", f"{s * 255:.2f}", f"{er:.4f}", f"{ee:.4f}", "< 0.1 (at 0.05)" if s == 0.05 else "rises with noise", f"{ok}/{draws if s > 0 else 1}"])
+    lines.append(
+        f"\n### Fig. 7: centre error vs noise (radii 20/40/80 mm, y 0.5 rad; maximum over {draws} draws)\n"
+    )
+    lines.append(md_table(["noise σ (full scale)", "σ (grey levels)", "radial max (px)", "ellipse max (px)", "paper radial", "decoded"], rows))
+    summary["fig7_worst"] = worst7
+    summary["all_decoded"] = bool(all_ok) and n_ok == n_all
+    lines.append(
+        f"\nEvery code decoded: {'yes' if summary['all_decoded'] else 'NO'} (Fig. 9/10 cases and {n_ok}/{n_all} noisy draws). "
+        f"Goal radial ≤ 0.02 px where the paper reports 0.05 px: Fig. 9 max {worst_rad_9:.4f} px, "
+        f"Fig. 10 (r ≥ 15 mm) max {worst_rad_10:.4f} px. Part A took {time.time() - t0:.0f} s."
+    )
+    lines.append(
+        "\nThe paper gives its Figs. 5, 7, 9 and 10 only as plots; the columns 'paper' quote the values its "
+        "text states (radial always within 0.05 px in Fig. 9 and for r ≥ 15 mm in Fig. 10, ≈ 0.1 px at r = 10 mm, "
+        "within 0.1 px at noise 0.05 in Fig. 7; the ellipse error grows with angle and radius)."
+    )
+    return "\n".join(lines), summary
+
+
+# ------------------------------------------------------------------------------------
+# Part B: full synthetic calibration with the station simulator
+
+
+def _poses(plane, target, n: int, rng: np.random.Generator, spread=(330.0, 230.0)):
+    from sheetgauge.sim.targets import target_pose
+
+    out = []
+    xs = np.linspace(-spread[0], spread[0], 4)
+    ys = np.linspace(-spread[1], spread[1], 3)
+    tilts = [25, 40, 50, 35, 45, 30, 55, 20, 42, 33, 48, 38, 28, 52]
+    for k in range(n):
+        cx = xs[k % 4] + rng.uniform(-20, 20)
+        cy = ys[(k // 4) % 3] + rng.uniform(-20, 20)
+        # tilt so that the target's near edge comes toward the image centre
+        axis = float(np.degrees(np.arctan2(cx, -cy))) + rng.uniform(-25, 25)
+        out.append(
+            target_pose(
+                plane,
+                target,
+                center_xy_mm=(cx, cy),
+                rotation_deg=float(rng.uniform(-30, 30)),
+                tilt_deg=float(tilts[k % len(tilts)]),
+                tilt_axis_deg=axis,
+                lift_mm=float(rng.uniform(20, 120)),
+            )
+        )
+    return out
+
+
+def _match(points_px: np.ndarray, truth_px: np.ndarray) -> np.ndarray:
+    d, _ = cKDTree(truth_px).query(points_px)
+    return d
+
+
+def _dist_field_error(cam_est, cam_true) -> float:
+    """Max over the image of the difference between the two lenses' distortion, in px
+    (ideal normalised points mapped by each model, same intrinsics as the truth)."""
+    w, h = cam_true.image_size
+    u, v = np.meshgrid(np.linspace(0, w - 1, 33), np.linspace(0, h - 1, 25))
+    uv = np.column_stack([u.ravel(), v.ravel()])
+    xy = cam_true.undistort_normalized(uv)
+    a = cam_true.normalized_to_pixels(xy)
+    from sheetgauge.core.camera import CameraModel
+
+    b = CameraModel(cam_true.camera_matrix, cam_est.dist_coeffs, cam_true.image_size).normalized_to_pixels(xy)
+    return float(np.max(np.linalg.norm(a - b, axis=1)))
+
+
+def part_b() -> tuple[str, dict]:
+    from sheetgauge.sim.sensor import Sensor
+    from sheetgauge.sim.station import default_camera, default_plane
+    from sheetgauge.sim.targets import CircleGridTarget, CodedBoard, render_target, target_pose
+
+    cam = default_camera()
+    plane = default_plane()
+    sensor = Sensor(read_noise_dn=1.0)
+    rng = np.random.default_rng(7)
+    n_poses = 12 if not QUICK else 6
+    lines = []
+    summary = {}
+    targets = [
+        ("7×7 circle grid (pitch 40, Ø 20 mm, plate 3 mm)", CircleGridTarget(7, 7, 40.0, 20.0, plate_thickness_mm=3.0)),
+        (
+            "coded board 5×7 (pitch 50 mm, radii 5/10/20 mm, plate 2 mm)",
+            CodedBoard.grid(5, 7, 50.0, center_radius_mm=5.0, ring_inner_radius_mm=10.0, ring_outer_radius_mm=20.0, plate_thickness_mm=2.0),
+        ),
+    ]
+    for label, tgt in targets:
+        t0 = time.time()
+        poses = _poses(plane, tgt, n_poses, rng)
+        imgs, truths = [], []
+        for k, p in enumerate(poses):
+            im, tr = render_target(cam, tgt, p, sensor=sensor, seed=1000 + k)
+            imgs.append((f"pose{k:02d}", im))
+            truths.append(tr)
+        flat = target_pose(plane, tgt, center_xy_mm=(15.0, -10.0), rotation_deg=4.0)
+        pim, ptr = render_target(cam, tgt, flat, sensor=sensor, seed=999)
+        t_render = time.time() - t0
+        tdict = tgt.to_dict()
+        t1 = time.time()
+        res = calibrate(imgs, tdict, pim)
+        t_cal = time.time() - t1
+        res0 = calibrate(imgs, tdict, pim, correct_center_bias=False)
+        rows = []
+        for name, r in (("with centre-bias correction", res), ("without", res0)):
+            K, K0 = r.camera.camera_matrix, cam.camera_matrix
+            fe = 100 * (K[0, 0] - K0[0, 0]) / K0[0, 0]
+            fe2 = 100 * (K[1, 1] - K0[1, 1]) / K0[1, 1]
+            pp = K[:2, 2] - K0[:2, 2]
+            dh = r.plane.camera_height_mm - plane.camera_height_mm
+            # centres vs true projected centres (all images incl. the plane image)
+            errs = []
+            raw = []
+            by_name = {rep.name: rep for rep in r.per_image}
+            for (nm, _), tr in zip(imgs, truths):
+                if nm not in by_name:
+                    continue
+                tp = np.array([q.center_px for q in tr.points])
+                errs.append(_match(by_name[nm].points_px, tp))
+            errs.append(_match(r.plane_image.points_px, np.array([q.center_px for q in ptr.points])))
+            e = np.concatenate(errs)
+            rows.append(
+                [
+                    name,
+                    f"{fe:+.5f} / {fe2:+.5f}",
+                    f"{pp[0]:+.3f}, {pp[1]:+.3f}",
+                    f"{_dist_field_error(r.camera, cam):.3f}",
+                    f"{dh:+.4f}",
+                    f"{e.max():.4f} / {e.mean():.4f}",
+                    f"{r.mean_reprojection_px:.4f}",
+                    f"{r.rms_reprojection_px:.4f}",
+                    f"{len(r.per_image)}/{len(imgs)}",
+                ]
+            )
+            if r is res:
+                summary[label] = dict(
+                    f_err_pct=max(abs(fe), abs(fe2)), height_err_mm=abs(dh), centre_max_px=float(e.max()), mean_reproj=r.mean_reprojection_px
+                )
+        lines.append(f"\n### {label}: {len(imgs)} poses + plane image, 3296×2472, 28 mm lens, 1 grey level noise\n")
+        lines.append(
+            md_table(
+                [
+                    "centres",
+                    "fx / fy error (%)",
+                    "principal point error (px)",
+                    "max distortion-field error (px)",
+                    "camera height error (mm)",
+                    "centre vs true projection max / mean (px)",
+                    "mean reproj. (px)",
+                    "RMS reproj. (px)",
+                    "images used",
+                ],
+                rows,
+            )
+        )
+        cc = res.center_correction
+        sd = res.std_intrinsics
+        lines.append(
+            f"\nTruth: fx = fy = {cam.fx:.3f} px, principal point ({cam.principal_point_px[0]:.2f}, {cam.principal_point_px[1]:.2f}), "
+            f"dist {list(np.round(cam.dist_coeffs, 6))}, camera height {plane.camera_height_mm:.4f} mm. "
+            f"Estimated dist {list(np.round(res.camera.dist_coeffs, 6))}; OpenCV std devs fx {sd['fx']:.3f} px, cx {sd['cx']:.3f} px, k1 {sd['k1']:.2e}. "
+            f"Centre correction: mean {cc['mean_correction_px']:.4f} px, max {cc['max_correction_px']:.4f} px, "
+            f"changed fx by {cc['fx_change_percent']:+.5f} % and the camera height by {cc['camera_height_change_mm']:+.4f} mm, "
+            f"RMS {cc['rms_reprojection_before_px']:.4f} -> {cc['rms_reprojection_after_px']:.4f} px "
+            f"({cc['iterations']} iterations). Render {t_render:.0f} s, calibrate {t_cal:.0f} s. Rejected: "
+            f"{[r['name'] + ': ' + r['reason'] for r in res.rejected_images] or 'none'}."
+        )
+    lines.append(
+        "\nGoals at 1 grey level: focal length within 0.003 %, camera height within 0.02 mm, every centre within "
+        "0.02 px of its true projection, mean reprojection error ≤ 0.02 px."
+    )
+    return "\n".join(lines), summary
+
+
+def main() -> None:
+    t0 = time.time()
+    a, sa = part_a()
+    b, sb = part_b()
+    body = (
+        "### Part A: paper 001, sec. 3.2 simulations (its parameters)\n\n"
+        + a
+        + "\n\n### Part B: full synthetic calibration (station simulator)\n"
+        + b
+        + f"\n\nTotal {time.time() - t0:.0f} s{' (quick mode)' if QUICK else ''}."
+    )
+    write_section("calibration", "Calibration: coded-target centres and full synthetic calibration", body)
+
+
+if __name__ == "__main__":
+    main()
