@@ -14,7 +14,7 @@ from sheetgauge.api.errors import ApiError
 from sheetgauge.api.routers._common import make_router
 from sheetgauge.api.schemas import Part as PartSchema
 from sheetgauge.api.schemas import PartList
-from sheetgauge.api.services import read_upload
+from sheetgauge.api.services import parse_float, read_upload
 from sheetgauge.jobs.tasks import jsonable
 from sheetgauge.store import audit
 from sheetgauge.store.models import Part, utcnow
@@ -65,7 +65,9 @@ async def post_part(
     name: Annotated[str, Form(min_length=1, max_length=200)],
     dxf: Annotated[UploadFile | str | None, File(description="a DXF drawing of the part")] = None,
     program: Annotated[str | None, Form(max_length=5_000_000, description="part program JSON")] = None,
+    thickness_mm: Annotated[str | None, Form(max_length=64, description="part thickness (a DXF has none)")] = None,
 ) -> dict:
+    thickness = parse_float(thickness_mm, "thickness_mm", minimum=0.0)
     has_dxf = hasattr(dxf, "read")
     if has_dxf == bool(program):
         raise ApiError(422, "missing_field", "send exactly one of 'dxf' (a file) or 'program' (JSON text)")
@@ -77,6 +79,8 @@ async def post_part(
             prog = jsonable(parts.part_from_dxf(data).to_dict())
         except (ValueError, TypeError, KeyError) as exc:
             raise ApiError(422, "invalid_dxf", f"the DXF file cannot be used: {exc}") from None
+        if thickness is not None:
+            prog["thickness_mm"] = thickness
         prog = validate_program(prog, name)
         dxf_sha = state.images.put(data, "dxf")
         source = "dxf"
@@ -87,6 +91,8 @@ async def post_part(
             raise ApiError(422, "invalid_part_program", f"'program' is not valid JSON: {exc.msg}") from None
         if not isinstance(raw, dict):
             raise ApiError(422, "invalid_part_program", "'program' must be a JSON object")
+        if thickness is not None:
+            raw = {**raw, "thickness_mm": thickness}
         prog = validate_program(raw, name)
         source = "json"
     p = Part(name=name, program=prog, source=source, dxf_sha256=dxf_sha, created_by=principal.name)
