@@ -283,7 +283,7 @@ def bench_table1(trials=400, seed=1):
 # ------------------------------------------------------------------ random edges
 
 
-def bench_random_edges(n_edges=40, noises=(0.0, 1.0, 2.0, 5.0), sigma=1.0, seed=2):
+def bench_random_edges(n_edges=60, noises=(0.0, 1.0, 2.0, 5.0), sigma=1.0, seed=2):
     rng = np.random.default_rng(seed)
     cfg = [(rng.uniform(0, 360), rng.uniform(-0.5, 0.5)) for _ in range(n_edges)]
     imgs = [render_edge(a, o, sigma) for a, o in cfg]
@@ -371,7 +371,7 @@ def _fit_circle(xy):
 
 
 def bench_circles(radii=(5, 10, 20, 50, 100, 200), noises=(0.0, 1.0, 2.0, 5.0), sigma=1.0,
-                  trials=6, seed=3):
+                  trials=10, seed=3):
     rng = np.random.default_rng(seed)
     contrast = 210.0
     rows_out = []

@@ -259,3 +259,14 @@ def test_local_curvature_correction_moves_points_outward_by_sigma2_over_2r():
     r0 = np.hypot(*(ep.xy - c).T).mean()
     r1 = np.hypot(*(fixed.xy - c).T).mean()
     assert abs(r1 - 15.0) < 0.01 < abs(r0 - 15.0)
+
+
+def test_known_blur_option_fits_with_that_blur():
+    img, n = render_edge((48, 48), 0.4, (24.1, 23.8), 1.0)
+    free = detect_edges(img)
+    fixed = detect_edges(img, blur_px=float(np.median(free.sigma_px)))
+    d = (fixed.xy - [24.1, 23.8]) @ n
+    assert np.abs(d).max() < 0.002
+    assert np.allclose(fixed.sigma_px, np.median(free.sigma_px))
+    wrong = detect_edges(img, blur_px=2.0)  # a wrong blur shows in the residual
+    assert np.median(wrong.residual) > 10 * np.median(fixed.residual)

@@ -542,21 +542,21 @@ _KAPPA_STRAIGHT = 0.02  # 1/px: below this (R > 50 px) the edge is fitted as str
 
 
 def _refine_erf(P: np.ndarray, u: np.ndarray, iters: int = 2, step: np.ndarray | None = None,
-                kappa: np.ndarray | None = None) -> _Fit:
+                kappa: np.ndarray | None = None, blur: float | None = None) -> _Fit:
     """Erf fit (:func:`_fit_erf`), with the curved-edge geometry only where it matters
     (``|kappa| > 0.02``/px, radius < 50 px: the straight model is within 3e-4 px
     beyond that and twice as cheap)."""
     if kappa is None:
-        return _fit_erf(P, u, iters, step, None)
+        return _fit_erf(P, u, iters, step, None, blur)
     N = P.shape[0]
     c = np.ones(N) if step is None else np.asarray(step, np.float64)
     curved = np.abs(np.nan_to_num(kappa)) > _KAPPA_STRAIGHT
     if not curved.any():
-        return _fit_erf(P, u, iters, c, None)
+        return _fit_erf(P, u, iters, c, None, blur)
     if curved.all():
-        return _fit_erf(P, u, iters, c, kappa)
-    a = _fit_erf(P[~curved], u, iters, c[~curved], None)
-    b = _fit_erf(P[curved], u, iters, c[curved], kappa[curved])
+        return _fit_erf(P, u, iters, c, kappa, blur)
+    a = _fit_erf(P[~curved], u, iters, c[~curved], None, blur)
+    b = _fit_erf(P[curved], u, iters, c[curved], kappa[curved], blur)
     out = {}
     for name in ("t", "contrast", "sigma", "residual", "ok"):
         arr = np.empty(N, dtype=getattr(a, name).dtype)
@@ -567,7 +567,7 @@ def _refine_erf(P: np.ndarray, u: np.ndarray, iters: int = 2, step: np.ndarray |
 
 
 def _fit_erf(P: np.ndarray, u: np.ndarray, iters: int = 2, step: np.ndarray | None = None,
-             kappa: np.ndarray | None = None) -> _Fit:
+             kappa: np.ndarray | None = None, blur: np.ndarray | None = None) -> _Fit:
     """ML fit of ``A + B Phi(d_k(t) / s)``: Gauss–Newton over (A, B, t, s), batched.
 
     ``d_k(t)`` is the signed distance (bright side positive) of sample ``k``, at
@@ -603,6 +603,8 @@ def _fit_erf(P: np.ndarray, u: np.ndarray, iters: int = 2, step: np.ndarray | No
     with np.errstate(divide="ignore", invalid="ignore"):
         s = np.abs(B) / (_SQRT2PI * np.maximum(slope, 1e-12)) * c
     s = np.clip(np.nan_to_num(s, nan=1.0, posinf=10.0), 0.3, 10.0)
+    if blur is not None:  # blur known (e.g. pooled over the image): fit A, B, t only
+        s = np.broadcast_to(np.asarray(blur, np.float64), (N,)).astype(np.float64)
     uu = u.astype(f32)[:, None]
     cc = c.astype(f32)[None, :]
     if curved:
@@ -614,7 +616,9 @@ def _fit_erf(P: np.ndarray, u: np.ndarray, iters: int = 2, step: np.ndarray | No
         return a.sum(axis=0, dtype=f32).astype(np.float64)
 
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        for it in range(iters + 1):
+        # the residual reported is the one before the last (tiny, converged) step: a
+        # final model evaluation would cost a third of the fit for nothing
+        for it in range(iters):
             v = uu - t.astype(f32)[None, :]
             if curved:
                 vk = v * kk
@@ -631,8 +635,6 @@ def _fit_erf(P: np.ndarray, u: np.ndarray, iters: int = 2, step: np.ndarray | No
             r = PT - A.astype(f32)[None, :] - B.astype(f32)[None, :] * Phi
             if W is not None:
                 r *= W
-            if it == iters:
-                break
             g *= ((B / s) / _SQRT2PI).astype(f32)[None, :]
             if W is not None:
                 g *= W
@@ -643,10 +645,16 @@ def _fit_erf(P: np.ndarray, u: np.ndarray, iters: int = 2, step: np.ndarray | No
             m01, m02, m03 = sum0(Phi), -sum0(J2), -sum0(J3)
             m11, m12, m13 = sum0(Phi * Phi), -sum0(Phi * J2), -sum0(Phi * J3)
             m22, m23, m33 = sum0(J2 * J2), sum0(J2 * J3), sum0(J3 * J3)
-            Mfull = [[s00, m01, m02, m03], [m01, m11, m12, m13],
-                     [m02, m12, m22, m23], [m03, m13, m23, m33]]
-            rhs = [sum0(r), sum0(Phi * r), -sum0(J2 * r), -sum0(J3 * r)]
-            dA, dB, dt, ds = _solve_spd(Mfull, rhs)
+            if blur is None:
+                Mfull = [[s00, m01, m02, m03], [m01, m11, m12, m13],
+                         [m02, m12, m22, m23], [m03, m13, m23, m33]]
+                rhs = [sum0(r), sum0(Phi * r), -sum0(J2 * r), -sum0(J3 * r)]
+                dA, dB, dt, ds = _solve_spd(Mfull, rhs)
+            else:
+                Mfull = [[s00, m01, m02], [m01, m11, m12], [m02, m12, m22]]
+                rhs = [sum0(r), sum0(Phi * r), -sum0(J2 * r)]
+                dA, dB, dt = _solve_spd(Mfull, rhs)
+                ds = 0.0
             A = A + dA
             B = np.clip(B + dB, -4.0 * Pmax, 4.0 * Pmax)
             t = t + np.clip(np.nan_to_num(dt), -1.0, 1.0)
@@ -687,7 +695,8 @@ def _float_image(img: np.ndarray) -> np.ndarray:
 
 def refine_edges(image: np.ndarray, coarse_xy: np.ndarray, normals: np.ndarray,
                  refiner: str = DEFAULT_REFINER, *, half_width: int | None = None,
-                 drop_failed: bool = True, sampling: str = "axis") -> EdgePoints:
+                 drop_failed: bool = True, sampling: str = "axis",
+                 blur_px: float | None = None) -> EdgePoints:
     """Refine given coarse points along given normals (dark -> bright) to sub-pixel.
 
     Parameters
@@ -698,12 +707,15 @@ def refine_edges(image: np.ndarray, coarse_xy: np.ndarray, normals: np.ndarray,
     refiner : one of :data:`REFINERS`.
     half_width : profile half-length R in px (samples ``-R..R``); refiner default if None.
     drop_failed : drop points whose fit failed or moved more than 1.5 px; else keep
-        them with ``nan`` positions.
+        them with ``nan`` positions (one row per input point, in order).
+    sampling : ``"axis"`` (default; the row / column through ``round(coarse_xy)``
+        nearest the normal, raw pixels) or ``"normal"`` (bilinear, from ``coarse_xy``).
+    blur_px : erf only: fit with this known blur instead of a free one.
 
     Returns
     -------
     EdgePoints with ``pixel = round(coarse_xy)``, ``chain = -1`` and the curvature of
-    the image's level lines at the coarse pixels.
+    the image's level lines at the coarse pixels.  No de-duplication.
     """
     img = _as_gray(image)
     imgf = _float_image(img)
@@ -723,7 +735,7 @@ def refine_edges(image: np.ndarray, coarse_xy: np.ndarray, normals: np.ndarray,
         _, _, kap, _ = _gradients(imgf, pix[inside])
         kappa[inside] = kap
     return _refine(imgf, xy, nrm, pix, np.full(len(xy), -1, np.int32), kappa, refiner,
-                   half_width, drop_failed, sampling)
+                   half_width, drop_failed, sampling, False, blur_px)
 
 
 def axis_profiles(imgf: np.ndarray, pix: np.ndarray, normals: np.ndarray, R: int):
@@ -774,7 +786,7 @@ def _unique_crossings(key: np.ndarray, pos: np.ndarray, t_abs: np.ndarray) -> np
 
 
 def _refine(imgf, xy, nrm, pix, chain, kappa, refiner, half_width, drop_failed,
-            sampling="axis", unique=False) -> EdgePoints:
+            sampling="axis", unique=False, blur_px=None) -> EdgePoints:
     R = _HALF[refiner] if half_width is None else int(half_width)
     offsets = np.arange(-R, R + 1, dtype=np.float64)
     h, w = imgf.shape
@@ -793,7 +805,7 @@ def _refine(imgf, xy, nrm, pix, chain, kappa, refiner, half_width, drop_failed,
     else:
         raise EdgeError(f"unknown sampling {sampling!r}; choose one of {SAMPLINGS}")
     if refiner == "erf":
-        fit = _refine_erf(P, offsets, step=step, kappa=ks)
+        fit = _refine_erf(P, offsets, step=step, kappa=ks, blur=blur_px)
     else:
         fit = _REFINER_FUNCS[refiner](P, offsets)
     # t is along `direction`; its distance along the normal is t * step.
@@ -832,7 +844,8 @@ def _refine(imgf, xy, nrm, pix, chain, kappa, refiner, half_width, drop_failed,
 def detect_edges(image: np.ndarray, *, refiner: str = DEFAULT_REFINER,
                  canny_low: float | None = None, canny_high: float | None = None,
                  roi: tuple[int, int, int, int] | None = None, half_width: int | None = None,
-                 chains: bool = False, sampling: str = "axis", unique: bool = True) -> EdgePoints:
+                 chains: bool = False, sampling: str = "axis", unique: bool = True,
+                 blur_px: float | None = None) -> EdgePoints:
     """Canny + sub-pixel refinement of every edge pixel (module docstring).
 
     Parameters
@@ -850,6 +863,9 @@ def detect_edges(image: np.ndarray, *, refiner: str = DEFAULT_REFINER,
     unique : with axis sampling, keep one point per crossing of a row / column (two
         Canny pixels of a staircase step measure the same crossing from the same
         pixels; see :func:`_unique_crossings`). Every Canny pixel is refined either way.
+    blur_px : erf refiner only: a known edge blur (sigma along the normal, px, e.g. the
+        median ``sigma_px`` of a previous pass) to fit with instead of a free one; helps
+        only at very low signal-to-noise (measured in the benchmark's notes).
     """
     img = _as_gray(image)
     if refiner not in _REFINER_FUNCS:
@@ -893,7 +909,7 @@ def detect_edges(image: np.ndarray, *, refiner: str = DEFAULT_REFINER,
     nrm, mag, kappa, good = _gradients(imgf, pix)
     pix, nrm, kappa, chain = pix[good], nrm[good], kappa[good], chain[good]
     ep = _refine(imgf, pix.astype(np.float64), nrm, pix, chain, kappa, refiner, R, True,
-                 sampling, unique)
+                 sampling, unique, blur_px)
     if ox or oy:
         off = np.array([ox, oy])
         ep = EdgePoints(ep.xy + off, ep.normal, ep.contrast, ep.residual, ep.sigma_px,
