@@ -124,27 +124,38 @@ def build_station(cfg: DeviceConfig) -> Station:
     laser = displacement = None
     sim_laser = None
     backends = {}
+    notes: list[str] = []
+    laser_backend, displacement_backend = cfg.laser_backend, cfg.displacement_backend
+    if cfg.camera_backend != "sim":
+        # a simulated laser's spot exists only in the simulated camera's frames
+        if laser_backend == "sim":
+            laser_backend = "none"
+            notes.append("SHEETGAUGE_LASER_BACKEND=sim ignored with a real camera (no laser); "
+                         "set it to 'serial' with SHEETGAUGE_LASER_PORT to use a laser module")
+        if displacement_backend == "sim":
+            displacement_backend = "none"
+            notes.append("SHEETGAUGE_DISPLACEMENT_BACKEND=sim ignored with a real camera")
     try:
-        if cfg.laser_backend == "sim":
+        if laser_backend == "sim":
             from .sim_serial import SimulatedLaser
 
             sim_laser = SimulatedLaser(transport="pty").start()
             sims.append(sim_laser)
             laser = LaserModule(sim_laser.url, timeout_s=cfg.laser_timeout_s, ttl_s=cfg.laser_ttl_s)
             backends["laser"] = "sim"
-        elif cfg.laser_backend == "serial":
+        elif laser_backend == "serial":
             if not cfg.laser_port:
                 raise ValueError("SHEETGAUGE_LASER_BACKEND=serial needs SHEETGAUGE_LASER_PORT")
             laser = LaserModule(cfg.laser_port, baudrate=cfg.laser_baudrate, timeout_s=cfg.laser_timeout_s,
                                 ttl_s=cfg.laser_ttl_s)
             backends["laser"] = "serial"
-        elif cfg.laser_backend != "none":
+        elif laser_backend != "none":
             raise ValueError(f"SHEETGAUGE_LASER_BACKEND must be sim, serial or none, got {cfg.laser_backend!r}")
 
         camera, extra = _camera(cfg, sim_laser)
         sims += extra
 
-        if cfg.displacement_backend == "sim":
+        if displacement_backend == "sim":
             from .sim_serial import SimulatedDisplacementSensor
 
             ref = cfg.displacement_reference_mm if cfg.displacement_reference_mm is not None else 50.0
@@ -153,14 +164,14 @@ def build_station(cfg: DeviceConfig) -> Station:
             sims.append(sim_d)
             displacement = DisplacementSensor(sim_d.url, reference_mm=ref, timeout_s=cfg.displacement_timeout_s)
             backends["displacement"] = "sim"
-        elif cfg.displacement_backend == "serial":
+        elif displacement_backend == "serial":
             if not cfg.displacement_port:
                 raise ValueError("SHEETGAUGE_DISPLACEMENT_BACKEND=serial needs SHEETGAUGE_DISPLACEMENT_PORT")
             displacement = DisplacementSensor(cfg.displacement_port, baudrate=cfg.displacement_baudrate,
                                               timeout_s=cfg.displacement_timeout_s,
                                               reference_mm=cfg.displacement_reference_mm)
             backends["displacement"] = "serial"
-        elif cfg.displacement_backend != "none":
+        elif displacement_backend != "none":
             raise ValueError("SHEETGAUGE_DISPLACEMENT_BACKEND must be sim, serial or none, "
                              f"got {cfg.displacement_backend!r}")
 
@@ -175,8 +186,12 @@ def build_station(cfg: DeviceConfig) -> Station:
             os.makedirs(cfg.data_dir, exist_ok=True)
             safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in cfg.station_name)[:64]
             lock_path = os.path.join(cfg.data_dir, f".capture-{safe}.lock")
-        return Station(cfg.station_name, camera, laser, displacement, thickness_source=source,
-                       laser_ttl_s=cfg.laser_ttl_s, lock_path=lock_path, simulators=sims, backends=backends)
+        if source != cfg.thickness_source:
+            notes.append(f"thickness source '{cfg.thickness_source}' has no device here: using '{source}'")
+        station = Station(cfg.station_name, camera, laser, displacement, thickness_source=source,
+                          laser_ttl_s=cfg.laser_ttl_s, lock_path=lock_path, simulators=sims, backends=backends)
+        station.notes = notes
+        return station
     except BaseException:
         for s in sims:
             s.stop()

@@ -11,6 +11,7 @@ noise each time.
 
 from __future__ import annotations
 
+import json
 import threading
 from dataclasses import asdict, dataclass, replace
 
@@ -19,7 +20,7 @@ import numpy as np
 from sheetgauge.core.camera import CameraModel
 from sheetgauge.sim import Laser, SimStation, paper_part, small_part
 from sheetgauge.sim import geometry as sim_geometry
-from sheetgauge.sim.sensor import Sensor
+from sheetgauge.sim.sensor import Sensor, expose
 
 from .camera import Camera
 
@@ -146,6 +147,7 @@ class SimCamera(Camera):
         self.keep_truth = keep_truth
         self._scene_lock = threading.Lock()
         self._frame_no = 0
+        self._cache: dict = {}
         self.last_truth = None
         self.last_laser_truth = None
         self.set_scene(scene or SimScene())
@@ -171,18 +173,42 @@ class SimCamera(Camera):
     def _configure(self, exposure, gain) -> dict:
         return {"exposure": None, "gain": None}  # the simulated sensor has neither knob
 
+    def _radiance(self, scene: SimScene, station: SimStation, part, laser_on: bool):
+        """The scene's pixel-integrated radiance before the PSF (cached per scene).
+
+        Rendered by the simulator through a noiseless 16-bit sensor with the real PSF
+        (the simulator applies the PSF in its coverage layers and exposes without blur),
+        so that each grab only adds the sensor's noise and quantisation: the same image
+        as a full render up to a 16-bit rounding of the radiance (1.5e-5 of full scale,
+        1/260 of an 8-bit step); ``tests/devices/test_sim_camera.py`` checks it."""
+        key = (json.dumps(scene.to_dict(), sort_keys=True), laser_on)
+        hit = self._cache.get(key)
+        if hit is not None and (hit[1] is not None or not self.keep_truth):
+            return hit
+        ideal = station.replace(sensor=Sensor(bits=16, blur_sigma_px=station.sensor.blur_sigma_px,
+                                              read_noise_dn=0.0, full_well_e=None))
+        place = scene.placement(station)
+        if laser_on:
+            img, truth = ideal.render_laser(part, **place)
+        else:
+            img, truth = ideal.render_part(part, with_truth=self.keep_truth, **place)
+        rad = img.astype(np.float32) / np.float32(65535.0)
+        if len(self._cache) >= 4:
+            self._cache.pop(next(iter(self._cache)))
+        self._cache[key] = (rad, truth)
+        return rad, truth
+
     def _grab(self) -> np.ndarray:
         with self._scene_lock:
             scene, station, part = self.scene, self._station, self._part
             self._frame_no += 1
             seed = scene.seed * 1_000_003 + self._frame_no
-        place = scene.placement(station)
-        if self.laser is not None and self.laser.emitting:
-            image, truth = station.render_laser(part, seed=seed, **place)
-            if self.keep_truth:
+        on = bool(self.laser is not None and self.laser.emitting)
+        rad, truth = self._radiance(scene, station, part, on)
+        image = expose(rad, replace(station.sensor, blur_sigma_px=0.0), seed)  # PSF already in rad
+        if self.keep_truth:
+            if on:
                 self.last_laser_truth = truth
-        else:
-            image, truth = station.render_part(part, seed=seed, with_truth=self.keep_truth, **place)
-            if self.keep_truth:
+            else:
                 self.last_truth = truth
         return image

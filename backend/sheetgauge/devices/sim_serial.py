@@ -88,12 +88,18 @@ class SimulatedLineDevice:
         return self
 
     def stop(self) -> None:
+        """Stop serving and release everything (idempotent: a descriptor closed twice
+        could be another device's by then)."""
+        if self._stop.is_set():
+            return
         self._stop.set()
         self._wake()
         if self._thread is not None:
             self._thread.join(timeout=5)
         self.unplug()
-        for fd in (self._wake_r, self._wake_w):
+        with self._lock:
+            fds, self._wake_r, self._wake_w = (self._wake_r, self._wake_w), None, None
+        for fd in fds:
             try:
                 os.close(fd)
             except OSError:
@@ -108,8 +114,11 @@ class SimulatedLineDevice:
         self.stop()
 
     def _wake(self) -> None:
+        fd = self._wake_w
+        if fd is None:
+            return
         try:
-            os.write(self._wake_w, b"x")
+            os.write(fd, b"x")
         except OSError:
             pass
 
@@ -178,6 +187,8 @@ class SimulatedLineDevice:
         buf = bytearray()
         while not self._stop.is_set():
             with self._lock:
+                if self._wake_r is None:
+                    return
                 rfds = [self._wake_r]
                 src = None
                 if self.transport == "pty" and self._master is not None:
@@ -190,8 +201,11 @@ class SimulatedLineDevice:
                 ready, _, _ = select.select(rfds, [], [], 0.2)
             except (OSError, ValueError):
                 continue  # a descriptor was closed by unplug() under us
-            if self._wake_r in ready:
-                os.read(self._wake_r, 64)
+            if rfds[0] in ready:
+                try:
+                    os.read(rfds[0], 64)
+                except OSError:
+                    pass
             if src is None or src not in ready:
                 continue
             with self._lock:

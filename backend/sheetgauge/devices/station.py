@@ -87,6 +87,7 @@ class Station:
         self.captures = 0
         self.last_capture_at: float | None = None
         self.last_error: DeviceError | None = None
+        self.notes: list[str] = []  # how the settings were interpreted (shown by GET /devices)
 
     # -- the capture lock ---------------------------------------------------------
     def _take(self):
@@ -200,9 +201,14 @@ class Station:
             "captures": self.captures,
             "last_capture_at": self.last_capture_at,
             "last_error": self.last_error.to_dict() if self.last_error else None,
+            "notes": list(self.notes),
         }
 
     def close(self) -> None:
+        """Laser off, ports closed, simulators stopped (idempotent)."""
+        if getattr(self, "_closed", False):
+            return
+        self._closed = True
         for dev in (self.laser, self.displacement):
             if dev is not None:
                 if dev is self.laser:
