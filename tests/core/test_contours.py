@@ -48,8 +48,8 @@ def test_disc_contour_is_ordered_closed_and_at_the_half_level_radius():
     r = np.hypot(*(ct.points - c).T)
     # the 50 % level of a blurred disc: R - s^2 / 2R, s^2 = 1 + 1/12 (pixel box)
     expect = 20.0 - (1.0 + 1 / 12) / 40.0
-    assert abs(r.mean() - expect) < 0.005
-    assert r.std() < 0.01
+    assert abs(r.mean() - expect) < 0.002
+    assert r.std() < 0.005
     # the polygon angle advances monotonically (one turn, clockwise on screen)
     ang = np.unwrap(np.arctan2(*(ct.points - c).T[::-1]))
     assert abs(abs(ang[-1] - ang[0]) - 2 * np.pi) < 0.2
@@ -58,20 +58,21 @@ def test_disc_contour_is_ordered_closed_and_at_the_half_level_radius():
     assert abs(ct.area_px - np.pi * expect**2) < 1.0
 
 
-def test_straight_edge_iso_contour_is_within_hundredths_of_the_line():
+@pytest.mark.parametrize("cubic, rms_max", [(True, 0.004), (False, 0.01)])
+def test_straight_edge_iso_contour_is_within_thousandths_of_the_line(cubic, rms_max):
     rng = np.random.default_rng(0)
     errs = []
     for _ in range(10):
         ang = rng.uniform(0, 2 * np.pi)
         pt = np.array([24.0, 24.0]) + rng.uniform(-0.5, 0.5, 2)
         img, n = render_edge((48, 48), ang, pt, 1.0)
-        p = iso_contours(img, 125.0)[0].points
+        p = iso_contours(img, 125.0, cubic=cubic)[0].points
         d = (p - pt) @ n
-        inner = (p.min(axis=1) > 2) & (p.max(axis=1) < 45) & (np.abs(d) < 1)
+        inner = (p.min(axis=1) > 3) & (p.max(axis=1) < 44) & (np.abs(d) < 1)
         errs.append(d[inner])
     d = np.concatenate(errs)
-    # linear interpolation of an erf between pixel centres: measured RMS 0.0064 px
-    assert np.sqrt(np.mean(d**2)) < 0.01
+    # measured RMS: cubic 0.0023 px, linear interpolation 0.0064 px
+    assert np.sqrt(np.mean(d**2)) < rms_max
     assert abs(d.mean()) < 0.002
 
 
