@@ -440,7 +440,17 @@ def bench_circles(radii=(5, 10, 20, 50, 100, 200), noises=(0.0, 1.0, 2.0, 5.0), 
 # ------------------------------------------------------------------ speed
 
 
+_PART = []
+
+
 def part_image():
+    if _PART:
+        return _PART[0]
+    _PART.append(_part_image())
+    return _PART[0]
+
+
+def _part_image():
     if _sim is not None:
         try:
             st = _sim.SimStation.default()
@@ -494,6 +504,65 @@ def bench_speed(runs=9):
     return text, res
 
 
+# ------------------------------------------------------------------ iso contours
+
+
+def bench_contours(n_edges=30, noises=(0.0, 1.0, 2.0, 5.0), sigma=1.0, seed=4):
+    from sheetgauge.core.contours import iso_contours, pick_level
+
+    rng = np.random.default_rng(seed)
+    cfg = [(rng.uniform(0, 360), rng.uniform(-0.5, 0.5)) for _ in range(n_edges)]
+    imgs = [render_edge(a, o, sigma) for a, o in cfg]
+    rows = []
+    for noise in noises:
+        nrng = np.random.default_rng(200 + int(10 * noise))
+        out = {}
+        for cubic in (True, False):
+            errs = []
+            for img, p0, n in imgs:
+                im = img + nrng.normal(0, noise, img.shape) if noise else img
+                cs = iso_contours(im, 125.0, cubic=cubic)
+                p = max(cs, key=lambda ct: len(ct.points)).points
+                d = (p - p0) @ n
+                inner = (np.hypot(*(p - 31.5).T) < 24) & (np.abs(d) < 1.5)
+                errs.append(d[inner])
+            d = np.concatenate(errs)
+            out[cubic] = (float(np.sqrt(np.mean(d**2))), float(d.mean()))
+        rows.append([f"{noise:g}", f"{out[True][0]:.4f}", f"{out[True][1]:+.4f}", f"{out[False][0]:.4f}",
+                     f"{out[False][1]:+.4f}"])
+    img, what = part_image()
+    tc = pick_level(img)
+    runs = 7
+
+    def med(fn):
+        ts = []
+        for _ in range(runs):
+            t0 = time.perf_counter()
+            fn()
+            ts.append(time.perf_counter() - t0)
+        return float(np.median(ts) * 1e3)
+
+    lo, hi = E.canny_thresholds(img)
+    t_canny = med(lambda: cv2.Canny(img, lo, hi, L2gradient=True))
+    t_iso = med(lambda: iso_contours(img, tc))
+    t_fc = med(lambda: cv2.findContours((img < tc).view(np.uint8), cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE))
+    cs = iso_contours(img, tc)
+    text = (
+        f"`iso_contours(image, 125)` on {n_edges} random straight edges made as above (grey 20 | 230, "
+        f"sigma {sigma} px, float images): signed distance of every vertex (within 24 px of the centre) to the "
+        f"true line. The mid-grey iso-line of a blurred straight edge lies on the edge, so the noise-free row is "
+        f"the tracer's own error. Under noise a vertex errs about as much as a refined edge point, but the "
+        f"vertices of one edge share pixels (not independent) and the crossing picks up a small bias at 5 grey; "
+        f"the refiners measure edges, the contour Q is the reference of paper 000, sec. 4.1.\n\n"
+        + md_table(["noise (grey)", "cubic RMS", "cubic bias", "linear RMS", "linear bias"], rows)
+        + f"\n\nSpeed on the {img.shape[1]}x{img.shape[0]} part image: `iso_contours` {t_iso:.1f} ms median "
+        f"({len(cs)} contours, {sum(len(c.points) for c in cs)} vertices, Tc = {tc:.1f} from `pick_level`), "
+        f"bare `cv2.Canny` {t_canny:.1f} ms, `cv2.findContours` on the thresholded mask {t_fc:.1f} ms "
+        f"(ratio iso / Canny {t_iso / t_canny:.1f})."
+    )
+    return text
+
+
 # ------------------------------------------------------------------ main
 
 
@@ -509,6 +578,9 @@ def main():
     c_text, c_sum = bench_circles()
     parts.append("### Circles, radius 5-200 px, with the curvature correction\n\n" + c_text)
     print(c_text, flush=True)
+    k_text = bench_contours()
+    parts.append("### Iso-grey contours (core.contours)\n\n" + k_text)
+    print(k_text, flush=True)
     s_text, s_res = bench_speed()
     parts.append("### Speed\n\n" + s_text)
     print(s_text, flush=True)
