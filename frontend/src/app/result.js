@@ -38,6 +38,7 @@ function metaList(rec) {
     ['units', rec.units || '—'],
     ['thickness', rec.thickness_mm !== null && rec.thickness_mm !== undefined ? `${num(rec.thickness_mm, 3)} mm (${rec.thickness_source || '?'})` : `— (${rec.thickness_source || 'none'})`],
     ['image', rec.image_size ? `${rec.image_size[0]} × ${rec.image_size[1]} px` : '—'],
+    ...(rec.capture ? [['captured', `${rec.capture.station || ''} · thickness ${rec.capture.thickness_source || '?'}${rec.capture.spot ? ` · spot at ${fmtPoint(rec.capture.spot.center_px, 'px')}` : ''}`]] : []),
     ['edge method', rec.method ? `${rec.method}${rec.threshold_level !== undefined ? ` (Tc ${num(rec.threshold_level, 1)})` : ''}` : '—'],
     ['pipeline', total ? `${num(total, 0)} ms` : '—'],
   ];

@@ -229,6 +229,17 @@ export class OverlayViewer {
   }
 
   draw() {
+    const t0 = performance.now();
+    try { this._draw(); } finally {
+      // frame cost of the overlay, for the benchmark (bench_frontend) and the console
+      const ms = performance.now() - t0;
+      const st = this.drawStats || (this.drawStats = { count: 0, totalMs: 0, maxMs: 0, samples: [] });
+      st.count += 1; st.totalMs += ms; st.maxMs = Math.max(st.maxMs, ms);
+      if (st.samples.length < 2000) st.samples.push(ms);
+    }
+  }
+
+  _draw() {
     const ctx = this.canvas.getContext('2d');
     const dpr = window.devicePixelRatio || 1;
     ctx.setTransform(1, 0, 0, 1, 0, 0);
@@ -275,7 +286,8 @@ export class OverlayViewer {
     const placed = [];
     const W = this.canvas.width / dpr; const H = this.canvas.height / dpr;
     const overlaps = (r) => placed.some((q) => r[0] < q[2] && r[2] > q[0] && r[1] < q[3] && r[3] > q[1]);
-    for (const it of labels) {
+    const focus = [this.hover, this.flash && this.flash.until > performance.now() ? this.flash.item : null].filter((x) => x && x.label);
+    for (const it of [...focus, ...labels]) {
       if (seen.has(it)) continue;
       seen.add(it);
       const w = ctx.measureText(it.label).width + 8;
@@ -294,7 +306,11 @@ export class OverlayViewer {
         }
         if (rect) break;
       }
-      if (!rect) { const at = cands[0]; x = ox + (at[0] + HALF) * s; y = oy + (at[1] + HALF) * s; rect = [x - w / 2, y - 9, x + w / 2, y + 9]; }
+      if (!rect) {
+        // no free place: leave it out unless it is the one being looked at (zoom in to see the rest)
+        if (it !== this.hover && !(this.flash && this.flash.item === it)) continue;
+        const at = cands[0]; x = ox + (at[0] + HALF) * s; y = oy + (at[1] + HALF) * s; rect = [x - w / 2, y - 9, x + w / 2, y + 9];
+      }
       if (rect[2] < -50 || rect[3] < -20 || rect[0] > W + 50 || rect[1] > H + 20) continue;
       placed.push(rect);
       ctx.fillStyle = 'rgba(20,22,26,0.82)';

@@ -92,21 +92,22 @@ export async function render(root, segs, params, session) {
   }
 
   cap.addEventListener('click', async () => {
+    // POST /captures (JSON): the station grabs a backlit frame (laser off) and a spot
+    // frame (laser on), measures the thickness from the spot, and measures the part
     clear(msg);
-    const fd = new FormData();
-    if (partSel.value) fd.append('part_id', partSel.value);
-    if (calSel.value) fd.append('calibration_id', calSel.value);
-    if (serial.value) fd.append('serial_number', serial.value);
-    if (station.value) fd.append('station', station.value);
-    if (thick.value) fd.append('thickness_mm', thick.value);
+    const body = {};
+    if (partSel.value) body.part_id = partSel.value;
+    if (calSel.value) body.calibration_id = calSel.value;
+    if (serial.value) body.serial_number = serial.value;
+    if (thick.value) body.thickness_mm = Number(thick.value);
     go.disabled = true; cap.disabled = true;
     prog.el.hidden = false;
     prog.uploading(null);
+    prog.el.querySelector('.progress-text').textContent = 'capturing at the station…';
     const t0 = performance.now();
     try {
-      const res = await api('/captures', { form: fd });
-      const m = res.measurement || (res.measurement_id ? { id: res.measurement_id, status: 'queued' } : res);
-      await follow(m, t0);
+      const rec = await api('/captures', { json: body });
+      await follow(rec, t0);
     } catch (err) {
       if (err.name !== 'AbortError') { prog.el.hidden = true; msg.append(errorBox(err, 'Capture failed')); }
     } finally { go.disabled = false; cap.disabled = false; }
