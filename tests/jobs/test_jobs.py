@@ -65,8 +65,8 @@ def starts(marker) -> list[int]:
     return [int(x) for x in marker.read_text().split()] if marker.exists() else []
 
 
-def test_a_killed_worker_process_does_not_lose_its_job(live_server_factory, db_of, tmp_path):
-    server = live_server_factory(SHEETGAUGE_WORKERS=1)
+def test_a_killed_worker_process_does_not_lose_its_job(live_server_factory, db_of, tmp_path, server_db_env):
+    server = live_server_factory(SHEETGAUGE_WORKERS=1, **server_db_env)
     db = db_of(server)
     marker = tmp_path / "starts"
     job_id = db.submit_sleep(2.0, marker)
@@ -83,8 +83,17 @@ def test_a_killed_worker_process_does_not_lose_its_job(live_server_factory, db_o
     assert db.wait(db.submit_sleep(0.0), ("done",)).attempts == 1
 
 
-def test_a_killed_server_requeues_its_running_job_on_restart(live_server_factory, db_of, tmp_path):
-    server = live_server_factory(SHEETGAUGE_WORKERS=1)
+@pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
+def server_db_env(request) -> dict:
+    """Server settings for a database on each backend (the server's own SQLite file, or
+    a fresh PostgreSQL database)."""
+    if request.param == "sqlite":
+        return {}
+    return {"SHEETGAUGE_DATABASE_URL": request.getfixturevalue("pg_server").create_database()}
+
+
+def test_a_killed_server_requeues_its_running_job_on_restart(live_server_factory, db_of, tmp_path, server_db_env):
+    server = live_server_factory(SHEETGAUGE_WORKERS=1, **server_db_env)
     db = db_of(server)
     marker = tmp_path / "starts"
     job_id = db.submit_sleep(3.0, marker)
@@ -93,7 +102,7 @@ def test_a_killed_server_requeues_its_running_job_on_restart(live_server_factory
     time.sleep(0.3)
     assert db.job(job_id).status == "running"  # nobody was left to record anything
     assert len(starts(marker)) == 1
-    live_server_factory(SHEETGAUGE_WORKERS=1)
+    live_server_factory(SHEETGAUGE_WORKERS=1, **server_db_env)
     done = db.wait(job_id, ("done",))
     assert done.attempts == 2 and len(starts(marker)) == 2
 
