@@ -504,6 +504,48 @@ def bench_speed(runs=9):
     return text, res
 
 
+# ------------------------------------------------------------------ simulator part
+
+
+def bench_sim_holes():
+    """End to end on the station simulator's full image of paper 000's part (T = 0):
+    every hole's edge points -> circle fit + curvature correction, against the truth
+    ellipse of the hole in px (mean semi-axis as the radius)."""
+    if _sim is None:
+        return "(simulator not available: skipped)"
+    from sheetgauge.core.fitting import fit_circle
+
+    st = _sim.SimStation.default()
+    img, truth = st.render_part(_sim.paper_part(0.0), seed=0)
+    ep = E.detect_edges(img)
+    rows = []
+    worst_c = worst_d = 0.0
+    for c in truth.circles:
+        el = c.ellipse_top
+        cx, cy = el.center_px
+        a, b = el.semi_axes_px
+        R = 0.5 * (a + b)
+        sel = np.abs(np.hypot(ep.xy[:, 0] - cx, ep.xy[:, 1] - cy) - R) < 1.5
+        f = fit_circle(ep.xy[sel])
+        corr = float(E.curvature_bias_px(np.median(ep.sigma_px[sel]), f.radius))
+        dc = float(np.hypot(f.center[0] - cx, f.center[1] - cy))
+        dd = 2 * (f.radius + corr - R)
+        worst_c, worst_d = max(worst_c, dc), max(worst_d, abs(dd))
+        rows.append([c.name, f"{2 * R:.2f}", f"{a - b:.3f}", f"{int(sel.sum())}", f"{dc:.4f}",
+                     f"{2 * (f.radius - R):+.4f}", f"{dd:+.4f}"])
+    sens = truth.sensor
+    text = (f"`SimStation.default().render_part(paper_part(0.0), seed=0)`: {img.shape[1]}x{img.shape[0]} "
+            f"{img.dtype}, PSF sigma {sens['blur_sigma_px']} px, read noise {sens['read_noise_dn']} DN, shot noise "
+            f"(full well {sens['full_well_e']:.0f} e-), {truth.mm_per_px:.4f} mm/px; `detect_edges` (erf), points "
+            f"within 1.5 px of each hole, `fit_circle`, + `curvature_bias_px(median sigma_px, R)`. Truth: the "
+            f"projected hole's ellipse (semi-axes differ by the perspective, column a-b), mean semi-axis as R. "
+            f"Median fitted blur {np.median(ep.sigma_px):.3f} px.\n\n"
+            + md_table(["hole", "truth diam px", "a-b px", "points", "centre error px", "diam error uncorrected",
+                        "diam error corrected"], rows)
+            + f"\n\nWorst centre error {worst_c:.4f} px, worst corrected diameter error {worst_d:.4f} px.")
+    return text
+
+
 # ------------------------------------------------------------------ iso contours
 
 
@@ -578,6 +620,9 @@ def main():
     c_text, c_sum = bench_circles()
     parts.append("### Circles, radius 5-200 px, with the curvature correction\n\n" + c_text)
     print(c_text, flush=True)
+    h_text = bench_sim_holes()
+    parts.append("### Simulator part image: holes end to end\n\n" + h_text)
+    print(h_text, flush=True)
     k_text = bench_contours()
     parts.append("### Iso-grey contours (core.contours)\n\n" + k_text)
     print(k_text, flush=True)
