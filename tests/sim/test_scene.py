@@ -157,6 +157,50 @@ def test_silhouette_matches_brute_force_ray_casting():
     assert errs_top.max() < 0.06 and errs_top.mean() < 0.015
 
 
+def test_thin_web_and_notch_corners_match_brute_force_ray_casting():
+    """Two holes 0.3 mm apart, far from the nadir (the wall's apparent width, ~1.1 mm,
+    exceeds the web), and a notch with concave corners: where the walls' shadows overlap
+    the dark set must still be exactly the union."""
+    w, h = 480, 280
+    cam = CameraModel(np.array([[600.0, 0, (w - 1) / 2], [0, 600.0, (h - 1) / 2], [0, 0, 1]]), np.zeros(5), (w, h))
+    plane = PlanePose(np.zeros(3), np.array([45.0, 0.0, 150.0]))  # nadir at (-45, 0)
+    T = 4.0
+    outer = rounded_polygon([(-18, -12), (14, -12), (14, -3), (6, -3), (6, 3), (14, 3), (14, 12), (-18, 12)], 0.0)
+    part = Part("web", outer, (CircleHole("A", (-4.0, -6.0), 6.0), CircleHole("B", (2.3, -6.0), 6.0)), T)
+
+    def inside(xy):
+        x, y = xy[..., 0], xy[..., 1]
+        o = (x >= -18) & (x <= 14) & (y >= -12) & (y <= 12) & ~((x > 6) & (np.abs(y) < 3))
+        return o & ~(((x + 4) ** 2 + (y + 6) ** 2) < 9) & ~(((x - 2.3) ** 2 + (y + 6) ** 2) < 9)
+
+    dark = part_layers(cam, plane, part).full("dark")
+    assert dark.max() <= 1.0
+    # pixels around the web and the notch corners, where the overlaps are
+    uv = project_plane_points(cam, plane, np.array([[-0.85, -6.0], [-0.85, -4.0], [-0.85, -8.0], [6.0, -3.0], [6.0, 3.0],
+                                                    [14.0, -3.0], [14.0, 3.0]]), 0.0)
+    pick = np.unique(np.concatenate([np.round(uv[:, ::-1]).astype(int) + np.array([dy, dx])
+                                     for dy in range(-2, 3) for dx in range(-5, 6)]), axis=0)
+    # and every partly dark pixel around the holes (their light regions' tips included)
+    box = project_plane_points(cam, plane, np.array([[-8.0, -10.0], [6.0, -2.0]]), 0.0)
+    rr, cc = np.mgrid[int(box[0, 1]) : int(box[1, 1]) + 1, int(box[0, 0]) : int(box[1, 0]) + 1]
+    part_px = (dark[rr, cc] > 1e-3) & (dark[rr, cc] < 1 - 1e-3)
+    pick = np.concatenate([pick, np.column_stack([rr[part_px], cc[part_px]])])
+    pick = pick[(pick[:, 0] >= 0) & (pick[:, 0] < h) & (pick[:, 1] >= 0) & (pick[:, 1] < w)]
+    n = 16
+    sub = (np.arange(n) + 0.5) / n - 0.5
+    su, sv = np.meshgrid(sub, sub)
+    px = np.column_stack([(pick[:, 1:2] + su.ravel()[None, :]).ravel(), (pick[:, 0:1] + sv.ravel()[None, :]).ravel()])
+    d = np.column_stack([(px - cam.principal_point_px) / 600.0, np.ones(len(px))])  # distortion-free rays
+    nrm = plane.normal_toward_camera
+    on_ray = np.zeros(len(px), bool)
+    for hh in np.linspace(0.0, T, 21):
+        X = d * ((nrm @ plane.tvec + hh) / (d @ nrm))[:, None]
+        on_ray |= inside(((X - plane.tvec) @ plane.R)[:, :2])
+    err = np.abs(on_ray.reshape(len(pick), -1).mean(axis=1) - dark[pick[:, 0], pick[:, 1]])
+    # 16 x 16 point sampling resolves coverage to ~1/16 on a straight boundary
+    assert err.max() < 0.07 and err.mean() < 0.006
+
+
 def test_part_truth_projects_hole_centres_at_both_heights():
     cam = _camera((400, 300), 3000.0, (-0.1, 0.0, 0.0, 0.0, 0.0))
     plane = PlanePose(np.array([0.02, 0.01, 0.0]), np.array([0.0, 0.0, 300.0]))

@@ -239,6 +239,15 @@ class Contour:
         x, y = p[:, 0], p[:, 1]
         return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
+    def is_convex(self) -> bool:
+        """True if the region the contour bounds is convex (no right turn along a
+        counter-clockwise walk, or no left turn along a clockwise one)."""
+        p = self.sample(max(self.length / 4000, 1e-3), 1e-4)
+        d = np.roll(p, -1, axis=0) - p
+        cross = d[:, 0] * np.roll(d[:, 1], -1) - d[:, 1] * np.roll(d[:, 0], -1)
+        tol = 1e-9 * float(np.max(np.abs(cross)))
+        return bool(np.all(cross >= -tol) or np.all(cross <= tol))
+
     def reversed(self) -> "Contour":
         return Contour(tuple(p.reversed() for p in reversed(self.primitives)))
 
@@ -358,6 +367,11 @@ class CircleHole:
         r = 0.5 * self.diameter_mm
         return Contour((Arc(self.center_mm, r, 0.0, -_TAU),))  # clockwise: solid on the left
 
+    def signed_distance(self, xy: np.ndarray) -> np.ndarray:
+        """Distance from the hole's edge, negative inside the hole (vectorised)."""
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        return np.hypot(xy[:, 0] - self.center_mm[0], xy[:, 1] - self.center_mm[1]) - 0.5 * self.diameter_mm
+
     def transformed(self, R: np.ndarray, t: np.ndarray) -> "CircleHole":
         return CircleHole(self.name, tuple(R @ np.array(self.center_mm) + t), self.diameter_mm)
 
@@ -395,6 +409,16 @@ class SlotHole:
         left = Arc(tuple(e0), r, a - math.pi / 2, -math.pi)
         fixed = [Line(tuple(left.end), tuple(right.start)), right, Line(tuple(right.end), tuple(left.start)), left]
         return Contour(tuple(fixed))
+
+    def signed_distance(self, xy: np.ndarray) -> np.ndarray:
+        """Distance from the slot's edge, negative inside (distance to its axis − r)."""
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        a = math.radians(self.angle_deg)
+        u = np.array([math.cos(a), math.sin(a)])
+        h = 0.5 * (self.length_mm - self.width_mm)
+        d = xy - np.array(self.center_mm)
+        s = np.clip(d @ u, -h, h)
+        return np.hypot(d[:, 0] - s * u[0], d[:, 1] - s * u[1]) - 0.5 * self.width_mm
 
     def transformed(self, R: np.ndarray, t: np.ndarray) -> "SlotHole":
         ang = self.angle_deg + math.degrees(math.atan2(R[1, 0], R[0, 0]))

@@ -16,13 +16,19 @@ union of ``[ρa, K ρb]`` with ``K = H/(H − T)``. Hence the silhouette is boun
 * by the image of the vertical wall line (``p``, ``0 <= z <= T``) where the facing
   changes (tangency points of arcs, corners).
 
-Walking each contour and switching between the two heights with a vertical generator
-gives closed curves ``ψ`` whose winding number counts the dark intervals covering a
-point (1 inside the dark set, 0 outside; 2 only where two walls' shadows overlap, e.g.
-webs thinner than the wall's apparent width or concave corners, where coverage is
-clipped to 1 and is exact except in the 1–2 pixels where such an overlap meets the
-silhouette). The top face is ``S`` at height ``T`` (always visible). Both are projected
-with the full camera model and rasterised with exact area coverage (:mod:`.raster`).
+Walking the outer contour and switching between the two heights with a vertical
+generator gives a closed curve ``ψ`` whose winding number counts the dark intervals
+covering a point: exactly the dark set for a convex outline (``ψ`` is then the boundary
+of the convex hull of the lower and upper outlines). Holes (circles, slots: convex) are
+done exactly: the light seen through hole ``h`` is ``h ∩ h_K`` in ground coordinates
+(``h_K`` = ``h`` scaled by ``K`` about the nadir = the upper edge seen on the plane),
+bounded by the lower edge inside ``h_K`` and the upper edge inside ``h``, joined where
+the two edge circles cross; thin webs between holes (or a hole and the outline) then
+need nothing special. A non-convex outline (notches) can make ``ψ`` overlap itself
+(winding 2) near its concave corners; the excess is removed pixel by pixel, which is
+exact except in the one or two pixels where such an overlap meets the silhouette. The
+top face is ``S`` at height ``T`` (always visible). Everything is projected with the
+full camera model and rasterised with exact area coverage (:mod:`.raster`).
 
 Radiance: ``L = L_b (1 − c_dark) + g_wall (c_dark − c_top) + g_top c_top`` with the
 backlight field ``L_b`` (uneven), the wall grey and the top-face grey, where the
@@ -106,17 +112,98 @@ def _sample_contour_3d(contour: Contour, nadir: np.ndarray, T: float, step_mm: f
     return np.concatenate(xs), np.concatenate(hs)
 
 
-@dataclass(frozen=True)
-class PartLayers:
-    """Exact pixel coverages: ``dark`` (any part of the solid on the ray, in [0, 1]) and
-    ``top`` (the top face); the wall is ``dark − top``."""
+def _silhouette_curves(part: Part, nadir: np.ndarray, T: float, H: float, step: float, sag: float):
+    """The closed curves (plane xy, heights) bounding the dark set: the outer contour's
+    ψ, then each hole's light boundary (convex holes exactly, others by ψ)."""
+    out = [_sample_contour_3d(part.outer, nadir, T, step, sag)]
+    for hole in part.holes:
+        if T > 0 and hasattr(hole, "signed_distance"):
+            light = _hole_light_3d(hole, nadir, T, H, step, sag)
+            if light is not None:
+                out.append(light)
+        else:
+            out.append(_sample_contour_3d(hole.contour(), nadir, T, step, sag))
+    return out
 
-    dark: np.ndarray
-    top: np.ndarray
 
-    @property
-    def wall(self) -> np.ndarray:
-        return self.dark - self.top
+def _sample_with_params(contour: Contour, step_mm: float, sag_mm: float):
+    """Contour samples with their primitive index and parameter."""
+    pts, idx, ts = [], [], []
+    for i, p in enumerate(contour.primitives):
+        n = p.n_samples(step_mm, sag_mm)
+        t = np.arange(n) / n
+        pts.append(p.points(t))
+        idx.append(np.full(n, i))
+        ts.append(t)
+    return np.concatenate(pts), np.concatenate(idx), np.concatenate(ts)
+
+
+def _hole_light_3d(hole, nadir: np.ndarray, T: float, H: float, step_mm: float, sag_mm: float):
+    """The backlight seen through a convex hole: ``h ∩ h_K`` in ground coordinates
+    (``h_K`` the hole scaled by ``K = H/(H − T)`` about the nadir, i.e. the upper edge
+    seen on the plane); a convex set's cone is convex, so the intersection of the two
+    extremes is the intersection over all heights. Its boundary is the lower edge where
+    it lies inside ``h_K`` and the upper edge where that lies inside ``h``, joined at the
+    two points where the edge circles cross (found by bisection). Returns ``(xy, h)`` of
+    the boundary in the hole's (clockwise) order, ``None`` when no light passes.
+    """
+    contour = hole.contour()
+    K = H / (H - T)
+    sd = hole.signed_distance
+    to_top = lambda q: nadir + K * (q - nadir)  # noqa: E731  upper-edge point -> ground
+    from_top = lambda p: nadir + (p - nadir) / K  # noqa: E731
+    f_bot = lambda p: sd(from_top(p))  # noqa: E731  < 0: lower-edge point inside h_K
+    f_top = lambda q: sd(to_top(q))  # noqa: E731  < 0: upper-edge point (seen on the plane) inside h
+    P, idx, ts = _sample_with_params(contour, step_mm, sag_mm)
+    in_b = f_bot(P) < 0
+    in_t = f_top(P) < 0
+    if in_b.all():
+        return P, np.zeros(len(P))  # the nadir's hole: the lower edge all round
+    if in_t.all():
+        return P, np.full(len(P), T)
+    if not in_b.any() or not in_t.any():
+        return None
+
+    n_s = len(P)
+
+    def crossing(j: int, f) -> np.ndarray:
+        """The sign change of ``f`` on the true curve between samples ``j`` and ``j + 1``
+        (cyclic), by bisection on the primitive that carries sample ``j``."""
+        k = (j + 1) % n_s
+        prim = contour.primitives[idx[j]]
+        t0 = ts[j]
+        t1 = ts[k] if (k != 0 and idx[k] == idx[j]) else 1.0
+        s0 = f(prim.points(np.array([t0])))[0] < 0
+        lo, hi = t0, t1
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if (f(prim.points(np.array([mid])))[0] < 0) == s0:
+                lo = mid
+            else:
+                hi = mid
+        return prim.points(np.array([0.5 * (lo + hi)]))[0]
+
+    def run(mask: np.ndarray) -> tuple[np.ndarray, int, int]:
+        """Indices of the cyclic run of True, and the neighbours before and after it."""
+        n = len(mask)
+        first_true = np.flatnonzero(mask & ~np.roll(mask, 1))
+        if len(first_true) != 1:
+            raise ValueError("hole light region is not a single arc (non-convex hole?)")
+        s0 = int(first_true[0])
+        m = int(np.argmin(np.roll(mask, -s0)))  # run length
+        ids = (s0 + np.arange(m)) % n
+        return ids, (s0 - 1) % n, (s0 + m) % n
+
+    try:
+        rb, b_before, b_after = run(in_b)
+        rt, t_before, t_after = run(in_t)
+    except ValueError:
+        return None
+    x1 = crossing(b_before, f_bot)  # where the lower-edge run begins
+    x2 = crossing(rb[-1], f_bot)  # ... and ends
+    xy = np.concatenate([x1[None], P[rb], x2[None], P[rt]])
+    hh = np.concatenate([[0.0], np.zeros(len(rb)), [0.0], np.full(len(rt), T)])
+    return xy, hh
 
 
 def _layer(polys: list[np.ndarray], shape: tuple[int, int], sign: float, sigma_px: float, may_overlap: bool,
@@ -187,10 +274,10 @@ def part_layers(
     step, sag = _STEP_PX * gsd, _SAGITTA_PX * gsd
     nadir = plane.nadir_plane_xy()
     dark_polys, top_polys = [], []
-    for _, _, contour in part.contours():
-        xy, h = _sample_contour_3d(contour, nadir, T, step, sag)
+    for xy, h in _silhouette_curves(part, nadir, T, H, step, sag):
         dark_polys.append(project_plane_points(camera, plane, xy, h))
-        if T > 0:
+    if T > 0:
+        for _, _, contour in part.contours():
             xt = contour.sample(step, sag)
             top_polys.append(project_plane_points(camera, plane, xt, T))
     # the window: the silhouette's bounding box grown by the kernel's reach
@@ -207,7 +294,8 @@ def part_layers(
     if r1 <= r0 or c1 <= c0:
         z = np.zeros((0, 0), np.float32)
         return PartLayers(z, z, slice(0, 0), slice(0, 0), (Hs, Ws))
-    dark = _layer(dark_polys, shape, sign, sigma_px, T > 0, window)
+    # with exact hole light regions, shadows overlap only at a non-convex outer contour
+    dark = _layer(dark_polys, shape, sign, sigma_px, T > 0 and not part.outer.is_convex(), window)
     if T > 0:
         top = _layer(top_polys, shape, sign, sigma_px, False, window)
         np.minimum(top, dark, out=top)
@@ -405,12 +493,16 @@ def part_truth(
                 )
             )
     contours = []
+    H = plane.camera_height_mm
     for cid, kind, contour in part.contours():
         xy = contour.sample(0.5 * gsd, 1e-3 * gsd)
-        xs, hs = _sample_contour_3d(contour, nadir, T, 0.5 * gsd, 1e-3 * gsd)
-        contours.append(
-            ContourTruth(cid, kind, _thin(proj(xy, T)), _thin(proj(xy, 0.0)), _thin(project_plane_points(camera, plane, xs, hs)))
-        )
+        if kind == "hole" and T > 0 and hasattr(part.hole(cid), "signed_distance"):
+            light = _hole_light_3d(part.hole(cid), nadir, T, H, 0.5 * gsd, 1e-3 * gsd)
+            sil = project_plane_points(camera, plane, *light) if light is not None else np.zeros((0, 2))
+        else:
+            xs, hs = _sample_contour_3d(contour, nadir, T, 0.5 * gsd, 1e-3 * gsd)
+            sil = project_plane_points(camera, plane, xs, hs)
+        contours.append(ContourTruth(cid, kind, _thin(proj(xy, T)), _thin(proj(xy, 0.0)), _thin(sil)))
     return PartTruth(
         part=part.to_dict(),
         thickness_mm=T,
