@@ -150,7 +150,7 @@ def _geometric_circle(pts: np.ndarray, c: np.ndarray, r: float, iters: int = 30)
         step, *_ = np.linalg.lstsq(J, -res, rcond=None)
         c += step[:2]
         r += step[2]
-        if np.abs(step).max() < 1e-12 * max(1.0, abs(r)):
+        if np.abs(step).max() < 1e-10 * max(1.0, abs(r)):
             break
     dx = pts[:, 0] - c[0]
     dy = pts[:, 1] - c[1]

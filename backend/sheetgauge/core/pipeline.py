@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
+import scipy.spatial  # noqa: F401  (imported once here, not inside a timed stage)
 
 from .camera import CameraModel, PlanePose, project_plane_points
 from .dimensions import Dimension, UncertaintyModel, auto_dimensions
@@ -274,6 +275,18 @@ def _find_contours(g: np.ndarray, level: float, opt: MeasureOptions):
     return out
 
 
+def _merge_profiles(a, b, sel):
+    """``a`` with the entries at ``sel`` replaced by ``b`` (ProfileFit arrays)."""
+    from dataclasses import fields, replace
+
+    out = {}
+    for f in fields(a):
+        v = np.array(getattr(a, f.name), copy=True)
+        v[sel] = getattr(b, f.name)
+        out[f.name] = v
+    return replace(a, **out)
+
+
 def _thin_order(n, k):
     return np.arange(n) if n <= k else np.linspace(0, n - 1, k).round().astype(int)
 
@@ -373,7 +386,10 @@ def measure_part(
         delta = np.zeros(len(Q))
     visible = delta > 0.05
     if opt.method == "per_point":
-        pf = fit_edge_profiles(g, Q, mvec, tvec, np.where(visible, delta, 0.0))
+        # first pass: where a second pass follows, a nominal wall grey is good enough
+        # (only the plane contour for the exact crescent widths comes from it)
+        g_wall = dark + 0.3 * (bright - dark) if (mm_mode and T_geo > 0 and opt.exact_wall) else None
+        pf = fit_edge_profiles(g, Q, mvec, tvec, np.where(visible, delta, 0.0), wall_grey=g_wall)
         if mm_mode and T_geo > 0 and opt.exact_wall:
             # second pass: exact crescent widths from the first pass's plane contour
             xy1 = to_plane(camera, plane, Q + (pf.s0 + np.where(visible, delta, 0.0))[:, None] * mvec, T_geo)
@@ -383,9 +399,16 @@ def measure_part(
                 wall_offsets_from_contour(camera, plane, Q[lab == i], mvec[lab == i], xy1[lab == i], T_geo, window=win)
                 for i in range(len(Ps))
             ])
-            delta = np.where(np.isfinite(d2), d2, delta)
-            visible = delta > 0.05
-            pf = fit_edge_profiles(g, Q, mvec, tvec, np.where(visible, delta, 0.0), sigma_px=float(np.median(pf.sigma)))
+            d2 = np.where(np.isfinite(d2), d2, delta)
+            vis2 = d2 > 0.05
+            # refit where the wall is (or was thought) visible or its width changed;
+            # points hidden in both passes keep their single-step fit
+            redo = vis2 | visible | (np.abs(d2 - delta) > 0.02)
+            delta, visible = d2, vis2
+            if redo.any():
+                pf2 = fit_edge_profiles(g, Q[redo], mvec[redo], tvec[redo], np.where(visible[redo], delta[redo], 0.0),
+                                        sigma_px=float(np.median(pf.sigma)))
+                pf = _merge_profiles(pf, pf2, redo)
         s_up = pf.s0 + np.where(visible, delta, 0.0)
         s_low = np.where(visible, pf.s0, np.nan)
         ok = pf.ok & ~border

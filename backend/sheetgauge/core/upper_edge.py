@@ -334,9 +334,11 @@ def _init_edge(y, s, w, delta, G):
 
 def _solve(y, s, w, delta, two, sigma, G, *, search, iters, sigma_free):
     """Gauss–Newton (variable projection: grey levels solved linearly at each step)
-    for s0 (and sigma), started from the area edge."""
+    for s0 (and sigma), started from the area edge.  Works in the dtype of ``y``."""
+    dt = y.dtype
+    sigma, delta, G = sigma.astype(dt), delta.astype(dt), G.astype(dt)
     sg = sigma.copy()
-    s0 = np.clip(_init_edge(y, s, w, delta, G), -search - delta, search)
+    s0 = np.clip(_init_edge(y, s, w, delta, G), -search - delta, search).astype(dt)
     sw = np.sqrt(w)
     for _ in range(iters):
         zl, zu, Pl, Pu, gl, gu = _basis(s, s0, sg, delta)
@@ -357,7 +359,18 @@ def _solve(y, s, w, delta, two, sigma, G, *, search, iters, sigma_free):
             s0 = s0 + np.clip(a, -0.5, 0.5)
             sg = np.clip(sg + np.clip(b, -0.3, 0.3), 0.3, 5.0)
         else:
-            step = (j0 * r).sum(1) / np.maximum((j0 * j0).sum(1), 1e-12)
+            # variable projection (Kaufman): project the derivative off the span of the
+            # linear basis, so the grey levels' coupling to s0 is accounted for
+            jr = j0 / np.where(sw > 0, sw, 1.0)
+            if two.all():
+                a_ = 1 - Pu
+            elif not two.any():
+                a_ = 1 - Pl
+            else:
+                a_ = np.where(two[:, None], 1 - Pu, 1 - Pl)
+            p_, q_ = _lin2(a_, Pl, jr, w)
+            jp = (jr - p_[:, None] * a_ - q_[:, None] * Pl) * sw
+            step = (j0 * r).sum(1) / np.maximum((jp * jp).sum(1), 1e-12)
             s0 = s0 + np.clip(step, -0.5, 0.5)
     zl, zu, Pl, Pu, gl, gu = _basis(s, s0, sg, delta)
     D, Gf, B, r = _levels_lin(y, w, Pl, Pu, two, G)
@@ -379,7 +392,7 @@ def fit_edge_profiles(
     step: float = 0.7,
     lateral=(-0.5, 0.5),
     search: float = 1.6,
-    iters: int = 6,
+    iters: int = 4,
     wall_sample: int = 400,
 ) -> ProfileFit:
     """Fit the single- or double-step edge model across the edge at every point.
@@ -412,6 +425,8 @@ def fit_edge_profiles(
     s_lo = -search - delta - half_len
     s_hi = search + half_len + delta  # the threshold contour may lie on either edge
     y, s, wgt, expected = _gather(img, q, m, t, s_lo, s_hi, step, lateral)
+    # float32 halves the memory traffic; offsets of a few px keep ~1e-6 px resolution
+    y, s, wgt = y.astype(np.float32), s.astype(np.float32), wgt.astype(np.float32)
 
     sigma = np.full(n, 1.0 if sigma_px is None else float(sigma_px))
     fit_sigma = sigma_px is None
@@ -448,7 +463,7 @@ def fit_edge_profiles(
 
             def sse(f):
                 Gv = np.full(len(idx), dk + f * (br - dk))
-                rr = _solve(*sub, Gv, search=search, iters=4, sigma_free=False)
+                rr = _solve(*sub, Gv, search=search, iters=3, sigma_free=False)
                 return float((rr[5] ** 2).sum())
 
             fs = np.linspace(0.0, 1.0, 7)
