@@ -280,12 +280,27 @@ def test_history_filters_paging_and_csv_export(page, server, history_set, shots)
     page.wait_for_function("document.querySelectorAll('[data-testid=history-row]').length === 1")
     assert page.get_attribute("[data-testid=history-row]", "data-id") == history_set[2]["id"]
 
+    # a date range that ends yesterday shows none of them; one from today shows them again
+    yesterday, today = page.evaluate(
+        """() => { const f = (d) => `${d.getFullYear()}-${String(d.getMonth() + 1).padStart(2, '0')}-${String(d.getDate()).padStart(2, '0')}`;
+        const t = new Date(); const y = new Date(t.getTime() - 86400000); return [f(y), f(t)]; }"""
+    )
+    page.fill("[data-testid=f-until]", yesterday)
+    page.click("[data-testid=apply-filters]")
+    page.wait_for_selector("[data-testid=history-empty]")
+    page.fill("[data-testid=f-until]", "")
+    page.fill("[data-testid=f-since]", today)
+    page.click("[data-testid=apply-filters]")
+    page.wait_for_function("document.querySelectorAll('[data-testid=history-row]').length === 1")
+    assert page.get_attribute("[data-testid=history-row]", "data-id") == history_set[2]["id"]
+
     # export what the filters show
     with page.expect_download() as dl:
         page.click("[data-testid=export-csv]")
     body = open(dl.value.path(), encoding="utf-8").read()
     with server.client(key) as c:
-        api_csv = c.get("/measurements/export.csv", params={"serial_number": "SN-H-A", "station": "S2"}).text
+        since = page.evaluate(f"new Date('{today}T00:00:00').toISOString()")
+        api_csv = c.get("/measurements/export.csv", params={"serial_number": "SN-H-A", "station": "S2", "since": since}).text
     assert body == api_csv
     rows = list(csv.DictReader(io.StringIO(body)))
     assert rows and {r["measurement_id"] if "measurement_id" in r else r["id"] for r in rows} == {history_set[2]["id"]}
