@@ -433,42 +433,52 @@ def _refine_spline(P: np.ndarray, u: np.ndarray) -> _Fit:
     return _Fit(t, contrast, sig, res, ok & (slope > 0))
 
 
-def _refine_gaussian(P: np.ndarray, u: np.ndarray, iters: int = 6) -> _Fit:
-    """Paper 001, eq. 1: Gaussian LSQ fit to the first differences of the profile."""
-    D = np.diff(P, axis=1)
+def _refine_gaussian(P: np.ndarray, u: np.ndarray, iters: int = 4) -> _Fit:
+    """Paper 001, sec. 2, eq. 1: least-squares Gaussian ``k h / sqrt(2 pi s^2)
+    exp(-(x - mu)^2 / 2 s^2)`` fitted to the first differences ``D_j = g_{j+1} - g_j``
+    at the midpoints ``x_j``; the edge is ``mu``.  Started from Caruana's weighted
+    log-parabola (weights ``D^2``), then Gauss–Newton over (k, mu, s); arrays laid
+    out (K-1, N) like the erf fit."""
+    N = P.shape[0]
+    DT = np.ascontiguousarray(np.diff(P, axis=1).T)  # (K-1, N)
     x = 0.5 * (u[1:] + u[:-1])
     h = u[1] - u[0]
-    # start: Caruana's weighted log-parabola on the positive differences
-    pos = D > 0
-    w = np.where(pos, D, 0.0) ** 2
-    L = np.log(np.where(pos, D, 1.0))
-    X = np.stack([np.ones_like(x), x, x**2], axis=0)  # (3, K-1)
-    A = np.einsum("nk,ik,jk->nij", w, X, X)
-    b = np.einsum("nk,ik,nk->ni", w, X, L)
-    c = _solve_batched(A, b)
+    xx = x[:, None]
+    pos = DT > 0
+    w = np.where(pos, DT, 0.0) ** 2
+    with np.errstate(divide="ignore"):
+        L = np.log(np.where(pos, DT, 1.0))
+    # weighted normal equations of ln D = c0 + c1 x + c2 x^2
+    sw = [(w * xx**p).sum(axis=0) for p in range(5)]
+    sl = [(w * L * xx**p).sum(axis=0) for p in range(3)]
+    M = [[sw[i + j] for j in range(3)] for i in range(3)]
+    c0, c1, c2 = _solve_spd(M, sl)
     with np.errstate(divide="ignore", invalid="ignore"):
-        mu = -c[:, 1] / (2.0 * c[:, 2])
-        s = np.sqrt(-1.0 / (2.0 * c[:, 2]))
-    bad0 = ~np.isfinite(mu) | ~np.isfinite(s) | (c[:, 2] >= 0)
+        mu = -c1 / (2.0 * c2)
+        s = np.sqrt(-1.0 / (2.0 * c2))
+    bad0 = ~np.isfinite(mu) | ~np.isfinite(s) | (c2 >= 0)
     mu = np.where(bad0, 0.0, np.clip(mu, x[0], x[-1]))
     s = np.where(bad0, 1.0, np.clip(s, 0.2, 5.0))
-    k = D.sum(axis=1)  # area = contrast (the differences sum to the step)
-    # the differences are integrals of the derivative over h; model k*h*pdf at midpoints
-    for _ in range(iters):
-        z = (x[None, :] - mu[:, None]) / s[:, None]
-        g = np.exp(-0.5 * z**2) / (_SQRT2PI * s[:, None])
-        model = k[:, None] * h * g
-        r = D - model
-        J = np.stack([h * g, model * z / s[:, None], model * (z**2 - 1.0) / s[:, None]], axis=2)
-        JtJ = np.matmul(J.transpose(0, 2, 1), J)
-        Jtr = np.einsum("nkp,nk->np", J, r)
-        step = _solve_batched(JtJ, Jtr)
-        k = k + step[:, 0]
-        mu = mu + np.clip(step[:, 1], -0.5, 0.5)
-        s = np.clip(s + np.clip(step[:, 2], -0.5, 0.5), 0.1, 10.0)
-    z = (x[None, :] - mu[:, None]) / s[:, None]
-    model = k[:, None] * h * np.exp(-0.5 * z**2) / (_SQRT2PI * s[:, None])
-    res = np.sqrt(np.mean((D - model) ** 2, axis=1))
+    k = DT.sum(axis=0)  # area = contrast (the differences sum to the step)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        for _ in range(iters):
+            z = (xx - mu) / s
+            g = np.exp(-0.5 * z**2) / (_SQRT2PI * s)
+            model = (k * h) * g
+            r = DT - model
+            J0 = h * g
+            J1 = model * z / s
+            J2 = model * (z**2 - 1.0) / s
+            Js = (J0, J1, J2)
+            Mg = [[(Js[i] * Js[j]).sum(axis=0) for j in range(3)] for i in range(3)]
+            rhs = [(J * r).sum(axis=0) for J in Js]
+            dk, dmu, ds = _solve_spd(Mg, rhs)
+            k = k + np.nan_to_num(dk)
+            mu = mu + np.clip(np.nan_to_num(dmu), -0.5, 0.5)
+            s = np.clip(s + np.clip(np.nan_to_num(ds), -0.5, 0.5), 0.1, 10.0)
+        z = (xx - mu) / s
+        model = (k * h) * np.exp(-0.5 * z**2) / (_SQRT2PI * s)
+        res = np.sqrt(np.mean((DT - model) ** 2, axis=0))
     ok = np.isfinite(mu) & (k > 0) & (mu > x[0]) & (mu < x[-1])
     return _Fit(mu, k, s, res, ok)
 
