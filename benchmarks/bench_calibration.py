@@ -33,6 +33,7 @@ from _results import md_table, write_section  # noqa: E402
 
 from sheetgauge.core.calibration import calibrate  # noqa: E402
 from sheetgauge.core.camera import project_plane_points  # noqa: E402
+from sheetgauge.core.targets.board import preferred_codes  # noqa: E402
 from sheetgauge.core.targets.codes import code_bits, sector_index  # noqa: E402
 from sheetgauge.core.targets.coded import detect_coded_targets  # noqa: E402
 
@@ -243,7 +244,10 @@ def part_b() -> tuple[str, dict]:
         ("7×7 circle grid (pitch 40, Ø 20 mm, plate 3 mm)", CircleGridTarget(7, 7, 40.0, 20.0, plate_thickness_mm=3.0)),
         (
             "coded board 5×7 (pitch 50 mm, radii 5/10/20 mm, plate 2 mm)",
-            CodedBoard.grid(5, 7, 50.0, center_radius_mm=5.0, ring_inner_radius_mm=10.0, ring_outer_radius_mm=20.0, plate_thickness_mm=2.0),
+            CodedBoard.grid(
+                5, 7, 50.0, codes=preferred_codes(35), center_radius_mm=5.0, ring_inner_radius_mm=10.0,
+                ring_outer_radius_mm=20.0, plate_thickness_mm=2.0,
+            ),
         ),
     ]
     for label, tgt in targets:
@@ -261,9 +265,12 @@ def part_b() -> tuple[str, dict]:
         t1 = time.time()
         res = calibrate(imgs, tdict, pim)
         t_cal = time.time() - t1
-        res0 = calibrate(imgs, tdict, pim, correct_center_bias=False)
+        variants = [("ellipse centres, bias removed (default)", res)]
+        if tdict["type"] == "coded_targets":
+            variants.append(("radial-edge centres (paper 001)", calibrate(imgs, tdict, pim, coded_centers="radial")))
+        variants.append(("ellipse centres, no correction", calibrate(imgs, tdict, pim, correct_center_bias=False)))
         rows = []
-        for name, r in (("with centre-bias correction", res), ("without", res0)):
+        for name, r in variants:
             K, K0 = r.camera.camera_matrix, cam.camera_matrix
             fe = 100 * (K[0, 0] - K0[0, 0]) / K0[0, 0]
             fe2 = 100 * (K[1, 1] - K0[1, 1]) / K0[1, 1]
@@ -318,8 +325,8 @@ def part_b() -> tuple[str, dict]:
         sd = res.std_intrinsics
         lines.append(
             f"\nTruth: fx = fy = {cam.fx:.3f} px, principal point ({cam.principal_point_px[0]:.2f}, {cam.principal_point_px[1]:.2f}), "
-            f"dist {list(np.round(cam.dist_coeffs, 6))}, camera height {plane.camera_height_mm:.4f} mm. "
-            f"Estimated dist {list(np.round(res.camera.dist_coeffs, 6))}; OpenCV std devs fx {sd['fx']:.3f} px, cx {sd['cx']:.3f} px, k1 {sd['k1']:.2e}. "
+            f"dist {[float(x) for x in np.round(cam.dist_coeffs, 6)]}, camera height {plane.camera_height_mm:.4f} mm. "
+            f"Estimated dist {[float(x) for x in np.round(res.camera.dist_coeffs, 6)]}; OpenCV std devs fx {sd['fx']:.3f} px, cx {sd['cx']:.3f} px, k1 {sd['k1']:.2e}. "
             f"Centre correction: mean {cc['mean_correction_px']:.4f} px, max {cc['max_correction_px']:.4f} px, "
             f"changed fx by {cc['fx_change_percent']:+.5f} % and the camera height by {cc['camera_height_change_mm']:+.4f} mm, "
             f"RMS {cc['rms_reprojection_before_px']:.4f} -> {cc['rms_reprojection_after_px']:.4f} px "

@@ -19,8 +19,9 @@ What :func:`calibrate` does
    centre; that offset is subtracted from the measured centre and the calibration is
    repeated until the points stop moving. (For an undistorted image this is the pole of
    the vanishing line w.r.t. the conic.) The report says how much it changed.
-   Ring-coded targets already give unbiased centres from their radial edges
-   (paper 001); their ellipse-only fallbacks get the same correction.
+   Ring-coded targets are calibrated from their central ellipses with the same
+   correction by default (less noisy than the radial-edge centres of paper 001, which
+   can be chosen with ``coded_centers="radial"``).
 4. The measurement plane from ``plane_image``: the target lying on the backlight,
    ``solvePnP`` with the calibrated camera (iterative, then Levenberg–Marquardt
    refinement, with the same bias correction); the pattern lies
@@ -185,7 +186,7 @@ class _Observation:
     expected: int
 
 
-def _observe(image: np.ndarray, spec: TargetSpec, name: str) -> _Observation:
+def _observe(image: np.ndarray, spec: TargetSpec, name: str, coded_centers: str = "ellipse") -> _Observation:
     """Detect the target; raises CalibrationError (with the reason) when not usable."""
     if spec.type == "circle_grid":
         try:
@@ -211,8 +212,14 @@ def _observe(image: np.ndarray, spec: TargetSpec, name: str) -> _Observation:
             + (f"; {len(found) - len(sel)} other codes seen that are not on this board" if len(found) > len(sel) else "")
         )
     obj = np.array([where[t.code] for t in sel], dtype=np.float64)
-    px = np.array([t.center_px for t in sel], dtype=np.float64)
-    rad = np.array([spec.center_radius_mm if t.method == "ellipse" else np.nan for t in sel])
+    if coded_centers == "radial":
+        # paper 001's radial-edge centres (unbiased); ellipse fallbacks get corrected
+        px = np.array([t.center_px for t in sel], dtype=np.float64)
+        rad = np.array([spec.center_radius_mm if t.method == "ellipse" else np.nan for t in sel])
+    else:
+        # the central ellipse's centre, whose perspective bias the calibration removes
+        px = np.array([t.ellipse_center_px for t in sel], dtype=np.float64)
+        rad = np.full(len(sel), spec.center_radius_mm)
     return _Observation(name, obj, px, rad, spec.n_points)
 
 
@@ -403,6 +410,7 @@ def calibrate(
     *,
     correct_center_bias: bool = True,
     max_bias_iterations: int = 6,
+    coded_centers: str = "ellipse",
 ) -> CalibrationResult:
     """Calibrate the camera and the measurement plane (see the module docstring).
 
@@ -412,6 +420,9 @@ def calibrate(
     target : the api-v1 target JSON (``circle_grid`` or ``coded_targets``).
     plane_image : the target lying flat on the measurement plane.
     correct_center_bias : remove the perspective bias of ellipse centres.
+    coded_centers : for coded boards, ``"ellipse"`` (central ellipse centres with the
+        bias removed from the pose, the default: they use the whole rim and are the less
+        noisy) or ``"radial"`` (paper 001's radial-edge centres).
 
     Raises
     ------
@@ -419,6 +430,8 @@ def calibrate(
         (all ``ValueError``) with a message that says what to change.
     """
     spec = TargetSpec.from_dict(target)
+    if coded_centers not in ("ellipse", "radial"):
+        raise CalibrationError(f"coded_centers must be 'ellipse' or 'radial', got {coded_centers!r}")
     if images is None or len(images) < 3:
         raise NotEnoughImagesError(
             f"got {0 if images is None else len(images)} calibration images; at least 3 views of the target "
@@ -439,7 +452,7 @@ def calibrate(
                 size = sz
             elif sz != size:
                 raise CalibrationError(f"image size {sz[0]}x{sz[1]} differs from the first image's {size[0]}x{size[1]}")
-            obs.append(_observe(img, spec, name))
+            obs.append(_observe(img, spec, name, coded_centers))
         except CalibrationError as exc:
             rejected.append({"name": name, "reason": str(exc)})
     if len(obs) < 3:
@@ -504,7 +517,7 @@ def calibrate(
 
     # the measurement plane
     try:
-        pobs = _observe(plane_image, spec, "plane_image")
+        pobs = _observe(plane_image, spec, "plane_image", coded_centers)
     except CalibrationError as exc:
         raise PlaneTargetNotFoundError(f"plane_image: {exc}") from None
     if _to_size(plane_image) != size:

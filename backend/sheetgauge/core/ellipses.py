@@ -212,8 +212,18 @@ def ellipse_from_conic(coeffs: np.ndarray) -> Ellipse:
 
 
 def fit_ellipse(xy: np.ndarray, weights: np.ndarray | None = None) -> Ellipse:
-    """Halir–Flusser fit (:func:`fit_ellipse_conic`) returned as an :class:`Ellipse`."""
-    return ellipse_from_conic(fit_ellipse_conic(xy, weights))
+    """Halir–Flusser fit (:func:`fit_ellipse_conic`) returned as an :class:`Ellipse`.
+
+    The geometric parameters are computed in the fit's normalised frame and mapped
+    back (centre ``m + s c'``, axes ``s a'``), which keeps them exact far from the
+    origin; ``coeffs`` are the conic in pixel coordinates."""
+    pts = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    if len(pts) < 6:
+        raise EllipseFitError(f"an ellipse needs at least 6 points, got {len(pts)}")
+    m = pts.mean(0)
+    sc = float(np.sqrt(((pts - m) ** 2).sum(1).mean() / 2)) or 1.0
+    en = ellipse_from_conic(fit_ellipse_conic((pts - m) / sc, weights))
+    return Ellipse(center=m + sc * en.center, a=sc * en.a, b=sc * en.b, angle=en.angle, coeffs=fit_ellipse_conic(pts, weights))
 
 
 def ellipse_affine_frame(e: Ellipse) -> np.ndarray:

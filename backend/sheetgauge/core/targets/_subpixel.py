@@ -175,6 +175,8 @@ def refine_edge_model(
     tangent_half_px: float = 1.0,
     sigma0_px: float = 1.0,
     iterations: int = 7,
+    fixed: tuple[float, float, float] | None = None,
+    shared: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Edge location by fitting the blurred-step model to the raw pixels around each
     point, all points at once (no interpolation, so no pixel-locking).
@@ -186,6 +188,10 @@ def refine_edge_model(
     the normal (dark -> bright) from the start point.
     Fitting it to the pixels within ``tangent_half_px`` of the normal line (Gauss–Newton
     on ``a, b, δ, s``) locates the edge at ``δ`` without differentiating the noise.
+
+    With ``fixed = (a, b, s)`` (shared grey levels and blur, e.g. the medians over a
+    straight edge's points) only ``δ`` is fitted per point, which lowers its variance;
+    ``shared=True`` does that in a second pass with the medians of the first.
 
     Returns ``(xy_refined, ok, contrast b, sigma s)``.
     """
@@ -224,6 +230,8 @@ def refine_edge_model(
     lo = np.where(m & (d < -1.5), vals, 0).sum(1) / np.maximum((m & (d < -1.5)).sum(1), 1)
     hi = np.where(m & (d > 1.5), vals, 0).sum(1) / np.maximum((m & (d > 1.5)).sum(1), 1)
     p = np.column_stack([lo, hi - lo, np.zeros(n), np.full(n, sigma0_px)])
+    if fixed is not None:
+        p[:, 0], p[:, 1], p[:, 3] = fixed
     wa = np.maximum(np.abs(nrm[:, 0:1]), 0.02)
     wb = np.maximum(np.abs(nrm[:, 1:2]), 0.02)
     for _ in range(iterations):
@@ -234,6 +242,11 @@ def refine_edge_model(
         JtJ = np.einsum("nki,nkj->nij", J, J)
         JtJ += np.eye(4)[None] * (1e-9 + 1e-6 * np.trace(JtJ, axis1=1, axis2=2)[:, None, None])
         Jtr = np.einsum("nki,nk->ni", J, r)
+        if fixed is not None:
+            JtJ[:, [0, 1, 3], :] = 0.0
+            JtJ[:, :, [0, 1, 3]] = 0.0
+            JtJ[:, [0, 1, 3], [0, 1, 3]] = 1.0
+            Jtr[:, [0, 1, 3]] = 0.0
         try:
             step = np.linalg.solve(JtJ, Jtr[..., None])[..., 0]
         except np.linalg.LinAlgError:
@@ -243,6 +256,15 @@ def refine_edge_model(
         p[:, 3] = np.clip(p[:, 3], 0.2, 5.0)
         if np.max(np.abs(step[:, 2])) < 1e-7:
             break
+    if shared and fixed is None:
+        okp = (cnt >= 8) & (p[:, 1] > 0) & np.isfinite(p[:, 2]) & (np.abs(p[:, 2]) < half_px - 1.0)
+        if okp.sum() >= 3:
+            med = np.median(p[okp], axis=0)
+            q, ok2, b2, s2 = refine_edge_model(
+                img, xy + p[:, 2:3].clip(-1, 1) * nrm, nrm, half_px=half_px, tangent_half_px=tangent_half_px,
+                iterations=iterations, fixed=(float(med[0]), float(med[1]), float(med[3])),
+            )
+            return q, ok2 & okp, b2, s2
     a, b, dl, s = p.T
     ok = (cnt >= 8) & (b > 0) & (np.abs(dl) < half_px - 1.0) & np.isfinite(dl) & (s < 4.9) & (s > 0.21)
     dl = np.where(ok, dl, 0.0)

@@ -20,9 +20,9 @@ from typing import Sequence
 import cv2
 import numpy as np
 
-from sheetgauge.core.targets.codes import code_bits, is_valid_code, valid_codes
+from sheetgauge.core.targets.codes import bright_runs, code_bits, is_valid_code, valid_codes
 
-__all__ = ["CodedBoardLayout", "CircleGridLayout", "coded_board", "grid_layout_of_codes"]
+__all__ = ["CodedBoardLayout", "CircleGridLayout", "coded_board", "grid_layout_of_codes", "preferred_codes"]
 
 _MM_PER_INCH = 25.4
 
@@ -226,13 +226,22 @@ def _with_phys(png: bytes, dpi: float) -> bytes:
     return png[:ihdr_end] + chunk + png[ihdr_end:]
 
 
+def preferred_codes(n: int) -> list[int]:
+    """``n`` valid codes with the most bright runs first (more radial edges, spread
+    around the ring, make paper 001's radial-edge centre better conditioned)."""
+    cs = sorted(valid_codes(), key=lambda c: (-bright_runs(c), c))
+    if n > len(cs):
+        raise ValueError(f"there are only {len(cs)} valid codes")
+    return cs[:n]
+
+
 def grid_layout_of_codes(
     rows: int, cols: int, pitch_mm: float, codes: Sequence[int] | None = None
 ) -> tuple[tuple[int, float, float], ...]:
-    """``rows × cols`` targets at ``pitch_mm`` (row-major), with the given or the first
-    valid codes."""
+    """``rows × cols`` targets at ``pitch_mm`` (row-major), with the given or the
+    :func:`preferred_codes`."""
     n = rows * cols
-    cs = list(codes) if codes is not None else valid_codes()[:n]
+    cs = list(codes) if codes is not None else preferred_codes(min(n, len(valid_codes())))
     if len(cs) < n:
         raise ValueError(f"need {n} codes, got {len(cs)} (there are {len(valid_codes())} valid codes)")
     return tuple((int(cs[r * cols + c]), c * pitch_mm, r * pitch_mm) for r in range(rows) for c in range(cols))

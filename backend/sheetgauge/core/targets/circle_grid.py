@@ -227,21 +227,20 @@ def _grow_lattice(P: np.ndarray) -> dict[tuple[int, int], int]:
     """Assign integer lattice coordinates to candidate centres ``P`` (M, 2)."""
     M = len(P)
     tree = cKDTree(P)
-    d, nn = tree.query(P, k=min(5, M))
-    spacing = np.median(d[:, 1])
+    d, nn = tree.query(P, k=min(9, M))
     seed = int(np.argmin(np.linalg.norm(P - np.median(P, axis=0), axis=1)))
-    # basis from the seed's nearest neighbours
-    nb = [int(k) for k, dd in zip(nn[seed, 1:], d[seed, 1:]) if dd < 1.8 * d[seed, 1]]
-    if len(nb) < 2:
-        return {}
-    e1 = P[nb[0]] - P[seed]
-    best, e2 = 0.0, None
-    for k in nb[1:]:
-        v = P[k] - P[seed]
+    # basis from the seed's neighbours: the nearest, and the nearest not collinear with
+    # it (under strong tilt the second axis can be much longer than the first; a
+    # diagonal basis is fixed later by _normalise_labels)
+    e1 = P[nn[seed, 1]] - P[seed]
+    e2 = None
+    for k in nn[seed, 2:]:
+        v = P[int(k)] - P[seed]
         s = abs(e1[0] * v[1] - e1[1] * v[0]) / (np.linalg.norm(e1) * np.linalg.norm(v))
-        if s > best:
-            best, e2 = s, v
-    if e2 is None or best < 0.3:
+        if s > 0.5:
+            e2 = v
+            break
+    if e2 is None:
         return {}
     # orient: e1 closest to +u, e2 right-handed in the image (det > 0 with v down)
     if abs(e2[0]) > abs(e1[0]):

@@ -295,7 +295,7 @@ def _pencil_fit(points: list[np.ndarray], c0: np.ndarray, iters: int = 50) -> tu
 
 
 def radial_center(
-    edges: list[np.ndarray], c0: np.ndarray, *, rng: np.random.Generator | None = None, tol_px: float = 0.5
+    edges: list[np.ndarray], c0: np.ndarray, *, rng: np.random.Generator | None = None, tol_px: float | None = None
 ) -> tuple[np.ndarray, float, np.ndarray]:
     """Centre from radial edge points through the Hough parameter space with RANSAC
     (paper 001, sec. 2 step 3), then the pencil refinement.
@@ -304,16 +304,19 @@ def radial_center(
     ``(center, rms_point_to_line_px, inlier_edge_mask)``.
     """
     rng = rng or np.random.default_rng(12345)
-    th_list, rho_list, lab = [], [], []
+    th_list, rho_list, lab, wts = [], [], [], []
+    sig_pt = []
     for j, P in enumerate(edges):
         n = len(P)
         if n < 4:
+            sig_pt.append(np.inf)
             continue
-        # order along the edge, pair points at least a third of the edge apart
+        # order along the edge, pair points at least half the edge apart
         m, dvec = _fit_line(P)
         s = (P - m) @ dvec
+        sig_pt.append(float(np.std((P - m) @ np.array([-dvec[1], dvec[0]]))) + 1e-4)
         P = P[np.argsort(s)]
-        ia, ib = np.triu_indices(n, k=max(1, n // 3))
+        ia, ib = np.triu_indices(n, k=max(1, n // 2))
         v = P[ib] - P[ia]
         th = np.arctan2(v[:, 0], -v[:, 1])  # normal angle of the pair line
         rho = P[ia, 0] * np.cos(th) + P[ia, 1] * np.sin(th)
@@ -326,11 +329,13 @@ def radial_center(
     rho = np.concatenate(rho_list)
     lab = np.concatenate(lab)
     A = np.column_stack([np.cos(th), np.sin(th)])
-    # RANSAC on the sinusoid rho = x0 cos th + y0 sin th (eq. 2: p = 0.999, w = 0.5, n = 2)
+    # RANSAC on the sinusoid rho = x0 cos th + y0 sin th (eq. 2: p = 0.999, w = 0.5, n = 2);
+    # a pair line's distance from the centre is scored relative to the spread of all
+    # pair lines (robust scale), so the tolerance follows the noise
     m_iter = int(np.ceil(np.log(1 - 0.999) / np.log(1 - 0.5**2)))
-    best_in, best_c = None, c0
+    best_score, best_c = -1.0, np.asarray(c0, dtype=np.float64)
     labs = np.unique(lab)
-    for _ in range(max(m_iter, 25)):
+    for _ in range(max(m_iter, 40)):
         j1, j2 = rng.choice(labs, 2, replace=False)
         i1 = rng.choice(np.nonzero(lab == j1)[0])
         i2 = rng.choice(np.nonzero(lab == j2)[0])
@@ -338,17 +343,34 @@ def radial_center(
         if abs(np.linalg.det(M)) < 0.2:
             continue
         c = np.linalg.solve(M, rho[[i1, i2]])
-        inl = np.abs(A @ c - rho) < tol_px
-        if best_in is None or inl.sum() > best_in.sum():
-            best_in, best_c = inl, c
-    if best_in is None or best_in.sum() < 4:
+        r = np.abs(A @ c - rho)
+        tol = tol_px if tol_px is not None else max(0.5, 2.5 * np.median(r))
+        score = float((r < tol).sum())
+        if score > best_score:
+            best_score, best_c = score, c
+    if best_score < 4:
         raise ValueError("RANSAC found no consistent centre of the radial edges")
-    c = np.linalg.lstsq(A[best_in], rho[best_in], rcond=None)[0]
-    # edges whose pair lines mostly agree with the centre are inliers
-    ok = np.array([best_in[lab == j].mean() > 0.5 if np.any(lab == j) else False for j in range(len(edges))])
+    r = np.abs(A @ best_c - rho)
+    tol = tol_px if tol_px is not None else max(0.5, 2.5 * np.median(r))
+    inl = r < tol
+    c = np.linalg.lstsq(A[inl], rho[inl], rcond=None)[0]
+    # an edge belongs to the pencil when its own line passes the centre within what its
+    # points' scatter allows
+    ok = np.zeros(len(edges), bool)
+    for j, P in enumerate(edges):
+        if len(P) < 4:
+            continue
+        m, dvec = _fit_line(P)
+        nrm = np.array([-dvec[1], dvec[0]])
+        L = np.ptp((P - m) @ dvec) + 1e-9
+        dist_c = (c - m) @ dvec
+        # std of the line's offset at the centre: point scatter, lever arm of the angle
+        sd = sig_pt[j] * np.sqrt(1.0 / len(P) + 12.0 * dist_c**2 / (len(P) * L**2))
+        ok[j] = abs((c - m) @ nrm) < max(0.3, 5 * sd)
     if ok.sum() < 2:
         raise ValueError("fewer than two radial edges pass through a common centre")
-    c, rms, _ = _pencil_fit([edges[j] for j in range(len(edges)) if ok[j]], c)
+    for _ in range(2):
+        c, rms, nr = _pencil_fit([edges[j] for j in range(len(edges)) if ok[j]], c)
     return c, rms, ok
 
 
@@ -414,7 +436,9 @@ def _radial_edges(
             nrm = np.array([-d[1], d[0]])
             if (comp_centroid - m) @ nrm < 0:  # normal toward the bright run
                 nrm = -nrm
-            q, ok, _, _ = refine_edge_model(img, base, np.repeat(nrm[None], len(base), 0), half_px=2.75)
+            nn = np.repeat(nrm[None], len(base), 0)
+            # grey levels and blur shared along the straight edge, position per point
+            q, ok, _, _ = refine_edge_model(img, base, nn, half_px=2.75, shared=True)
             q = q[ok]
             if len(q) < 4:
                 return []
@@ -498,7 +522,7 @@ def detect_coded_targets(
         if radial:
             try:
                 # keep the profiles' windows clear of the arcs at both ends of an edge
-                margin = float(np.clip(0.15 * (ro - ri) * np.sqrt(e.a * e.b), 2.5, 6.0))
+                margin = float(np.clip(0.1 * (ro - ri) * np.sqrt(e.a * e.b), 2.5, 4.0))
                 edges = _radial_edges(img, labels, e, _affine_map(e), ri, ro, dec, margin)
                 if len(edges) >= 4:
                     c_rad, rms, ok = radial_center(edges, e.center)
