@@ -648,6 +648,14 @@ def main():
             goals.append((f"random edges noise {noise:g}: erf RMS <= 1.5 x CRLB, |bias| < 0.01",
                           rms["erf"] <= 1.5 * b_row and abs(bias) < 0.01,
                           f"{rms['erf']:.4f} vs {b_row:.4f}, bias {bias:+.4f}"))
+    best_ok = []
+    for noise, (rms, prms, bias, b_row, k, b_pool) in re_sum.items():
+        best = min(rms.values())
+        best_ok.append(rms["erf"] <= 1.05 * best + 1e-6)
+    goals.append(("default refiner (erf): lowest RMS of all refiners on random edges (within 5 %) at every noise",
+                  all(best_ok), ", ".join(f"{nz:g}: erf {v[0]['erf']:.4f} / best other "
+                                          f"{min(x for r, x in v[0].items() if r != 'erf'):.4f}"
+                                          for nz, v in re_sum.items())))
     worst_bias = max(abs(v["diam_bias"]) / 2 for (R, pol, nz), v in c_sum.items() if nz == 0.0)
     goals.append(("circles noise-free: radius bias < 0.01 px at every radius", worst_bias < 0.01, f"worst {worst_bias:.4f}"))
     c1 = [v for (R, pol, nz), v in c_sum.items() if nz == 1.0]

@@ -93,11 +93,11 @@ def _edge_errors(refiner, *, sigma=1.0, noise=0.0, n_img=12, seed=0, dtype=None,
 # sigma 1 px, raw-pixel row/column profiles: the two model fits (erf on the profile,
 # Gaussian on its differences) are exact up to the pixel-box shape (measured ~2e-5
 # px); moments, spline and cubic keep their known offset-dependent errors (measured
-# RMS 0.058, 0.026, 0.061 px).
+# RMS 0.009, 0.026, 0.061 px).
 @pytest.mark.parametrize("refiner, rms_max, bias_max", [
     ("erf", 0.0005, 0.0002),
     ("gaussian", 0.0005, 0.0002),
-    ("moments", 0.075, 0.01),
+    ("moments", 0.015, 0.005),
     ("spline", 0.035, 0.01),
     ("cubic", 0.08, 0.01),
 ])
@@ -108,9 +108,12 @@ def test_refiner_noise_free_accuracy_on_random_straight_edges(refiner, rms_max, 
 
 
 def test_erf_is_the_most_accurate_refiner_under_noise():
-    rms = {r: np.sqrt(np.mean(_edge_errors(r, noise=5.0, n_img=10, seed=21) ** 2))
-           for r in E.REFINERS}
-    assert min(rms, key=rms.get) == "erf", rms
+    # at 2 grey the erf is the best; at 5 grey the 11-sample moments (a nearly linear
+    # estimator) ties with it (measured 0.0565 vs 0.056-0.058), so: within 5 %
+    rms2 = {r: np.sqrt(np.mean(_edge_errors(r, noise=2.0, n_img=10, seed=21) ** 2)) for r in E.REFINERS}
+    assert min(rms2, key=rms2.get) == "erf", rms2
+    rms5 = {r: np.sqrt(np.mean(_edge_errors(r, noise=5.0, n_img=10, seed=21) ** 2)) for r in E.REFINERS}
+    assert rms5["erf"] <= 1.05 * min(rms5.values()), rms5
 
 
 def test_erf_under_noise_is_unbiased_and_near_the_cramer_rao_bound():

@@ -686,9 +686,12 @@ _REFINER_FUNCS = {
     "spline": _refine_spline,
 }
 
-# Default profile half-widths R (samples u = -R..R): enough plateau for the erf's
-# grey levels, the classic small windows for the paper methods.
-_HALF = {"erf": 5, "cubic": 3, "gaussian": 4, "moments": 3, "spline": 3}
+# Default profile half-widths R (samples u = -R..R). The papers give none; each is the
+# best of R = 2..5 for that method on random sigma-1 edges at 0 and 2 grey of noise
+# (cubic: R 3, 0.064 / 0.070 px RMS; moments: R 5, 0.009 / 0.023; spline: R 3, noise-
+# insensitive to R; gaussian: R >= 3 alike, 4 taken); the erf needs plateaus for its
+# grey levels (R 5: 1.21x the known-level bound, R 4: 1.28x).
+_HALF = {"erf": 5, "cubic": 3, "gaussian": 4, "moments": 5, "spline": 3}
 
 
 def refine_profiles(P: np.ndarray, offsets: np.ndarray, refiner: str = DEFAULT_REFINER) -> _Fit:
