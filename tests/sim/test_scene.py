@@ -234,3 +234,20 @@ def test_paper_part_carries_paper_000_dimensions_and_table_values():
     assert inside.all()
     with pytest.raises(ValueError):
         paper_part(dims={"L9": 1.0})
+
+
+@pytest.mark.parametrize("sigma", [0.0, 0.9])
+def test_part_cut_by_the_image_border_matches_a_larger_sensor(sigma):
+    w, h = 200, 150
+    K = np.array([[1500.0, 0, (w - 1) / 2], [0, 1500.0, (h - 1) / 2], [0, 0, 1]])
+    cam = CameraModel(K, np.zeros(5), (w, h))
+    K2 = K.copy()
+    K2[:2, 2] += 100
+    big = CameraModel(K2, np.zeros(5), (w + 200, h + 200))
+    plane = PlanePose(np.array([0.01, 0.02, 0.0]), np.array([0.0, 0.0, 300.0]))
+    part = small_part(3.0).placed((-20.0, 5.0))  # runs off the left of the small sensor
+    a = part_layers(cam, plane, part, sigma_px=sigma)
+    b = part_layers(big, plane, part, sigma_px=sigma)
+    for name in ("dark", "top"):
+        assert np.abs(a.full(name) - b.full(name)[100 : 100 + h, 100 : 100 + w]).max() < 1e-9
+    assert a.full("dark")[:, 0].mean() > 0.5  # the part does reach the border

@@ -4,8 +4,8 @@ Default station (paper 000, sec. 5.1): a 3296 × 2472 sensor with 5.5 µm pixels
 28 mm lens, looking straight down from about 1.55 m, so the field on the backlight is
 about 1.0 × 0.75 m (0.303 mm/px); mild barrel distortion (k1 = −0.02 at the normalised
 radius; about 6 px at the image corners) and a slight plane tilt. The 45° point laser
-(paper 000, Fig. 1) aims at the plane origin from the −x side, so a part of thickness T
-moves its spot by T along −x.
+(paper 000, Fig. 1) aims at the plane point (60, −100) mm from the −x side (solid material
+of the centred Fig. 2 part), so a part of thickness T moves its spot by T along −x.
 
 ``SimStation`` is what the simulated camera (devices) calls::
 
@@ -20,7 +20,6 @@ Variants by :meth:`SimStation.replace` (``dataclasses.replace``), e.g.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from typing import Sequence
 
