@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .fitting import CircleFit, FitError, LineFit, fit_circle, fit_line
+from .fitting import CircleFit, FitError, LineFit, fit_circle, fit_circle_algebraic, fit_line
 
 __all__ = ["Segment", "ContourFeatures", "segment_contour"]
 
@@ -66,6 +66,15 @@ def _try_line(pts: np.ndarray, tol: float) -> LineFit | None:
 
 
 def _try_arc(pts: np.ndarray, tol: float, max_radius: float) -> CircleFit | None:
+    # screen with the algebraic fit (cheap); only candidates get the geometric fit
+    try:
+        c, r = fit_circle_algebraic(pts)
+    except FitError:
+        return None
+    if not np.isfinite(r) or r > max_radius:
+        return None
+    if not _dev_ok(np.hypot(pts[:, 0] - c[0], pts[:, 1] - c[1]) - r, 2.0 * tol):
+        return None
     try:
         f = fit_circle(pts, max_rounds=1)
     except FitError:

@@ -147,7 +147,10 @@ def _geometric_circle(pts: np.ndarray, c: np.ndarray, r: float, iters: int = 30)
         d = np.where(d == 0, 1e-12, d)
         res = d - r
         J = np.column_stack([-dx / d, -dy / d, -np.ones_like(d)])
-        step, *_ = np.linalg.lstsq(J, -res, rcond=None)
+        try:
+            step = np.linalg.solve(J.T @ J, -(J.T @ res))
+        except np.linalg.LinAlgError:
+            step, *_ = np.linalg.lstsq(J, -res, rcond=None)
         c += step[:2]
         r += step[2]
         if np.abs(step).max() < 1e-10 * max(1.0, abs(r)):

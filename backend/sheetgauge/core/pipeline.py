@@ -70,7 +70,9 @@ class MeasureOptions:
         (converted to mm with the local scale).
     min_part_area_px, min_hole_area_px: smaller dark regions / holes are ignored.
     max_contour_points: contours in the result are thinned to this many points.
-    uncertainty: an UncertaintyModel (calibration and thickness contributions).
+    uncertainty: an UncertaintyModel (calibration and thickness contributions), or
+    calibration_record: the stored calibration record (api-v1 fields + std_deviations),
+        from which the calibration's contribution is derived.
     """
 
     method: str = "per_point"
@@ -84,6 +86,7 @@ class MeasureOptions:
     edge_refiner: str = "erf"
     exact_wall: bool = True
     uncertainty: UncertaintyModel | None = None
+    calibration_record: dict | None = None
 
     @classmethod
     def coerce(cls, options) -> "MeasureOptions":
@@ -544,7 +547,12 @@ def measure_part(
 
     # 6. dimensions
     t0 = time.perf_counter()
-    model = opt.uncertainty or UncertaintyModel()
+    model = opt.uncertainty
+    if model is None and opt.calibration_record is not None:
+        from .dimensions import calibration_uncertainty
+
+        model = calibration_uncertainty(opt.calibration_record)
+    model = model or UncertaintyModel()
     if mm_mode and model.camera_height_mm == float("inf"):
         model = UncertaintyModel(model.scale_rel, model.position_mm, model.thickness_sigma_mm, plane.camera_height_mm)
     verdict = None
