@@ -129,3 +129,13 @@ def test_a_stuck_driver_call_is_a_bounded_camera_timeout():
     cam.hang = False
     assert cam.grab().shape == (2, 2)
     assert cam.state().state == "connected"
+
+
+def test_station_probe_reports_a_missing_camera_before_any_capture(tmp_path):
+    from sheetgauge.devices.station import Station
+
+    station = Station("s", OpenCVCamera("97"), None, thickness_source="none")
+    station.probe()
+    cam = station.devices()[0]
+    assert cam["state"] == "error" and cam["last_error"]["code"] == "camera_unavailable"
+    assert cam["last_error"]["action"] == "open"

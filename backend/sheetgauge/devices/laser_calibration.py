@@ -53,6 +53,12 @@ class LaserCalibrationStore:
         self.root = Path(root)
         self._lock = threading.Lock()
 
+    @classmethod
+    def for_station(cls, data_dir: str | os.PathLike, station_name: str) -> "LaserCalibrationStore":
+        """The store of station ``station_name`` under the service's data folder."""
+        safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in station_name)[:64] or "station"
+        return cls(Path(data_dir) / "devices" / safe / "laser")
+
     def _read(self, name: str):
         try:
             return json.loads((self.root / name).read_text())

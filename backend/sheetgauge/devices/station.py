@@ -182,7 +182,13 @@ class Station:
         return out
 
     def probe(self) -> None:
-        """Ask each serial device for its status (refreshes state; errors are recorded)."""
+        """Open the camera if it is closed and ask each serial device for its status
+        (refreshes the states; errors are recorded, not raised; every step bounded)."""
+        if not self.camera.is_open and not self.camera._lock.locked():
+            try:
+                self.camera.open()
+            except DeviceError:
+                pass
         for dev, call in ((self.laser, "status"), (self.displacement, "identify")):
             if dev is None or dev._lock.locked():
                 continue

@@ -15,7 +15,6 @@ measurement that was accepted is a job like any other.
 
 from __future__ import annotations
 
-import inspect
 import threading
 import weakref
 from typing import Annotated, Any
@@ -33,11 +32,10 @@ from sheetgauge.api.errors import ApiError
 from sheetgauge.api.routers._common import make_router
 from sheetgauge.api.schemas import Measurement as MeasurementSchema
 from sheetgauge.api.services import (
-    IngestedImage,
     active_calibration,
     clean_text,
+    create_measurement,
     encode_grey_png,
-    ensure_image_row,
     ingest_image,
     job_attempts,
     measurement_dict,
@@ -47,7 +45,6 @@ from sheetgauge.api.services import (
 from sheetgauge.devices.config import DeviceConfig, build_station
 from sheetgauge.devices.errors import DeviceError
 from sheetgauge.devices.station import Station
-from sheetgauge.jobs import lifecycle
 from sheetgauge.store import audit
 from sheetgauge.store.models import Calibration, Measurement, Part
 
@@ -101,8 +98,7 @@ StationDep = Annotated[Station, Depends(get_station)]
 def _laser_store(state: AppState, station: Station):
     from sheetgauge.devices.laser_calibration import LaserCalibrationStore
 
-    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in station.name)[:64] or "station"
-    return LaserCalibrationStore(state.settings.data_dir / "devices" / safe / "laser")
+    return LaserCalibrationStore.for_station(state.settings.data_dir, station.name)
 
 
 def _device_error(exc: DeviceError) -> ApiError:
@@ -180,64 +176,6 @@ def _resolve(session: Session, calibration_id: str | None, part_id: str | None) 
     return cal, part
 
 
-def _ensure_image(state: AppState, session: Session, img: IngestedImage) -> None:
-    # services.ensure_image_row gained ``state`` (it writes the file now); accept both
-    if len(inspect.signature(ensure_image_row).parameters) >= 3:
-        ensure_image_row(state, session, img)
-    else:
-        ensure_image_row(session, img)
-
-
-def _store_measurement(state: AppState, session: Session, principal: Principal, backlit: IngestedImage,
-                       spot: IngestedImage | None, *, calibration_id: str | None, part_id: str | None,
-                       thickness_mm: float | None, thickness_source: str, serial_number: str | None,
-                       station: str, capture: dict) -> Measurement:
-    """The measurement record and its job, in one transaction.
-
-    Mirrors ``api.services.create_measurement`` (which labels every thickness passed in
-    as ``given``); a captured thickness is labelled ``laser`` here.
-    """
-    cal, part = _resolve(session, calibration_id, part_id)
-    _ensure_image(state, session, backlit)
-    if spot is not None:
-        _ensure_image(state, session, spot)
-    h = backlit.decoded.header
-    m = Measurement(
-        image_sha256=backlit.sha256,
-        laser_image_sha256=spot.sha256 if spot else None,
-        image_width=h.width,
-        image_height=h.height,
-        calibration_id=cal.id if cal else None,
-        units="mm" if cal else "px",
-        part_id=part.id if part else None,
-        part_version=part.version if part else None,
-        part_program=part.program if part else None,
-        thickness_mm=thickness_mm,
-        thickness_source=thickness_source,
-        serial_number=serial_number,
-        station=station,
-        created_by=principal.name,
-        status="queued",
-    )
-    session.add(m)
-    session.flush()
-    lifecycle.submit(session, "measurement", m.id, {}, state.settings.job_max_attempts)
-    audit.record(
-        session,
-        actor=principal.name,
-        actor_role=principal.role,
-        action="measurement.capture",
-        object_type="measurement",
-        object_id=m.id,
-        details={"station": station, "part_id": m.part_id, "calibration_id": m.calibration_id,
-                 "serial_number": serial_number, "thickness_source": thickness_source,
-                 "thickness_mm": thickness_mm, "laser_calibration_id": capture.get("laser_calibration_id")},
-    )
-    session.commit()
-    state.notify_jobs()
-    return m
-
-
 @router.post(
     "/captures",
     status_code=202,
@@ -306,10 +244,15 @@ async def post_capture(
         spot_img = await ingest_image(state, await run_in_threadpool(encode_grey_png, frames.spot), "spot frame")
     capture["backlit_sha256"] = backlit_img.sha256
     capture["spot_sha256"] = spot_img.sha256 if spot_img else None
-    m = _store_measurement(state, session, principal, backlit_img, spot_img,
-                           calibration_id=body.calibration_id, part_id=body.part_id, thickness_mm=thickness,
-                           thickness_source=record_source, serial_number=serial, station=station.name,
-                           capture=capture)
+    m = create_measurement(state, session, principal, backlit_img, calibration_id=body.calibration_id,
+                           thickness_mm=thickness, thickness_source=record_source if thickness is not None else None,
+                           part_id=body.part_id, serial_number=serial, station=station.name, laser_image=spot_img)
+    audit.record(session, actor=principal.name, actor_role=principal.role, action="measurement.capture",
+                 object_type="measurement", object_id=m.id,
+                 details={"station": station.name, "thickness_source": source, "thickness_mm": thickness,
+                          "laser_calibration_id": capture.get("laser_calibration_id"),
+                          "warnings": capture["warnings"]})
+    session.commit()
     session.close()
     rec = await wait_for_record(state, Measurement, m.id, state.settings.sync_wait_s)
     with state.sessions() as s:
