@@ -213,15 +213,24 @@ def blurred_coverage(
     acc = np.zeros(H * stride)
     roff = np.arange(-R, R + 1)
     coff = np.arange(-R, R + 2)
+    redge = np.arange(-R, R + 2) - 0.5  # edges of the row window
+    cedge = np.arange(-R, R + 3) - 0.5  # edges of the column window
     for s0 in range(0, len(xn), chunk):
         x, y, w = xn[s0 : s0 + chunk], yn[s0 : s0 + chunk], wn[s0 : s0 + chunk]
         cy = np.rint(y).astype(np.int64)
         cx = np.floor(x).astype(np.int64)
         rows = cy[:, None] + roff[None, :]  # (n, 2R+1)
-        ky = _box_kernel(rows - y[:, None], sigma) * w[:, None]
+        # k(row - y) = Phi(e_{i+1}) - Phi(e_i) on the shared pixel edges e = row - y -+ 1/2
+        Pe = ndtr((cy[:, None] + redge[None, :] - y[:, None]) / sigma)
+        ky = (Pe[:, 1:] - Pe[:, :-1]) * w[:, None]
         ky[(rows < 0) | (rows >= H)] = 0.0
         cols = cx[:, None] + coff[None, :]  # (n, 2R+2)
-        Sx = _step_profile(cols - x[:, None], sigma)
+        # S(col - x) = F(e_{j+1}) - F(e_j) on the shared edges e = col - x -+ 1/2
+        z = (cx[:, None] + cedge[None, :] - x[:, None]) / sigma
+        Fe = z * ndtr(z)
+        Fe += np.exp(-0.5 * z * z) * _INV_SQRT_2PI
+        Sx = Fe[:, 1:] - Fe[:, :-1]
+        Sx *= sigma
         D = np.empty_like(Sx)
         D[:, 0] = Sx[:, 0]
         D[:, 1:] = Sx[:, 1:] - Sx[:, :-1]

@@ -173,14 +173,15 @@ def _hole_light_3d(hole, nadir: np.ndarray, T: float, H: float, step_mm: float, 
         prim = contour.primitives[idx[j]]
         t0 = ts[j]
         t1 = ts[k] if (k != 0 and idx[k] == idx[j]) else 1.0
-        s0 = f(prim.points(np.array([t0])))[0] < 0
         lo, hi = t0, t1
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            if (f(prim.points(np.array([mid])))[0] < 0) == s0:
-                lo = mid
-            else:
-                hi = mid
+        s0 = f(prim.points(np.array([lo])))[0] < 0
+        for _ in range(5):  # 5 rounds of 32-fold subdivision: 3e-8 of the sample spacing
+            tt = np.linspace(lo, hi, 33)
+            flip = np.flatnonzero((f(prim.points(tt)) < 0) != s0)
+            if len(flip) == 0:
+                break
+            k = int(flip[0])
+            lo, hi = tt[k - 1], tt[k]
         return prim.points(np.array([0.5 * (lo + hi)]))[0]
 
     def run(mask: np.ndarray) -> tuple[np.ndarray, int, int]:
