@@ -474,33 +474,40 @@ def bench_speed(runs=9):
     lo, hi = E.canny_thresholds(img)
 
     def timed(fn):
-        ts = []
+        ts, cpu = [], []
         out = None
         for _ in range(runs):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             out = fn()
             ts.append(time.perf_counter() - t0)
-        return float(np.median(ts) * 1e3), float(np.min(ts) * 1e3), out
+            cpu.append(time.process_time() - c0)
+        return float(np.median(ts) * 1e3), float(np.min(ts) * 1e3), float(np.median(cpu) * 1e3), out
 
     rows = []
     fn_canny = lambda: cv2.Canny(img, lo, hi, L2gradient=True)  # noqa: E731
     fn_thr = lambda: E.canny_thresholds(img)  # noqa: E731
-    tc, tcmin, _ = timed(fn_canny)
-    tt, ttmin, _ = timed(fn_thr)
-    rows.append(["bare cv2.Canny (same thresholds)", f"{tc:.1f}", f"{tcmin:.1f}", "1.0", "-"])
-    rows.append(["canny_thresholds (histogram, noise)", f"{tt:.1f}", f"{ttmin:.1f}", f"{tt / tc:.1f}", "-"])
+    tc, tcmin, cc, _ = timed(fn_canny)
+    tt, ttmin, ct, _ = timed(fn_thr)
+    rows.append(["bare cv2.Canny (same thresholds)", f"{tc:.1f}", f"{tcmin:.1f}", f"{cc:.1f}", "1.0", "-"])
+    rows.append(["canny_thresholds (histogram, noise)", f"{tt:.1f}", f"{ttmin:.1f}", f"{ct:.1f}",
+                 f"{tt / tc:.1f}", "-"])
     res = {}
     for ref in REFINERS:
-        td, tdmin, ep = timed(lambda r=ref: E.detect_edges(img, refiner=r))
+        td, tdmin, cd, ep = timed(lambda r=ref: E.detect_edges(img, refiner=r))
         res[ref] = (td, tc, len(ep))
-        rows.append([f"detect_edges(refiner={ref!r})", f"{td:.1f}", f"{tdmin:.1f}", f"{td / tc:.1f}",
-                     f"{len(ep)}"])
-    tch, _, ep = timed(lambda: E.detect_edges(img, chains=True))
-    rows.append(["detect_edges(erf, chains=True)", f"{tch:.1f}", "-", f"{tch / tc:.1f}", f"{len(ep)}"])
+        rows.append([f"detect_edges(refiner={ref!r})", f"{td:.1f}", f"{tdmin:.1f}", f"{cd:.1f}",
+                     f"{td / tc:.1f}", f"{len(ep)}"])
+    tch, _, cch, ep = timed(lambda: E.detect_edges(img, chains=True))
+    rows.append(["detect_edges(erf, chains=True)", f"{tch:.1f}", "-", f"{cch:.1f}", f"{tch / tc:.1f}", f"{len(ep)}"])
+    try:
+        load = "load average %.1f %.1f %.1f" % tuple(__import__("os").getloadavg())
+    except OSError:
+        load = "load average unknown"
     text = (f"{img.shape[1]}x{img.shape[0]} {img.dtype} backlit part image ({what}); medians (and minima) "
-            f"of {runs} runs in one process, OpenCV threads {cv2.getNumThreads()}; the machine is shared, so "
-            f"the ratio to a bare Canny in the same run is the stable figure.\n\n"
-            + md_table(["step", "median ms", "min ms", "x Canny", "edge points"], rows))
+            f"of {runs} runs in one process, OpenCV threads {cv2.getNumThreads()}, {load} at the end; the "
+            f"machine is shared, so the ratio to a bare Canny in the same run and the CPU time "
+            f"(`process_time`, all threads of this process) are the stable figures.\n\n"
+            + md_table(["step", "median ms", "min ms", "CPU ms (median)", "x Canny", "edge points"], rows))
     return text, res
 
 
@@ -651,8 +658,8 @@ def main():
     best_ok = []
     for noise, (rms, prms, bias, b_row, k, b_pool) in re_sum.items():
         best = min(rms.values())
-        best_ok.append(rms["erf"] <= 1.05 * best + 1e-6)
-    goals.append(("default refiner (erf): lowest RMS of all refiners on random edges (within 5 %) at every noise",
+        best_ok.append(rms["erf"] <= 1.05 * best + 1e-4)  # noise-free both fits are ~1e-5 px
+    goals.append(("default refiner (erf): lowest RMS of all refiners on random edges (within 5 % or 1e-4 px) at every noise",
                   all(best_ok), ", ".join(f"{nz:g}: erf {v[0]['erf']:.4f} / best other "
                                           f"{min(x for r, x in v[0].items() if r != 'erf'):.4f}"
                                           for nz, v in re_sum.items())))
