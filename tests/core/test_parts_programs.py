@@ -134,6 +134,11 @@ def test_part_thicker_than_its_program_says(station):
     # lengths come out (H - 3) / (H - 5) too long, which the check catches
     r3 = measure_part(img, camera=truth.camera(), plane=truth.plane(), part=prog)
     assert r3.thickness_mm == 3.0
+    # ... and the wall crescents in the image tell that the part is about 5 mm thick
+    assert r3.thickness_check is not None and not r3.thickness_check["consistent"]
+    assert r3.thickness_check["estimated_mm"] == pytest.approx(5.0, abs=0.3)
+    assert any("walls seen in the image" in w for w in r3.warnings)
+    assert r.thickness_check["consistent"]
     b3 = {x.name: x for x in r3.dimensions}
     H = truth.camera_height_mm
     assert b3["L5"].value / by["L5"].value == pytest.approx((H - 3) / (H - 5), rel=3e-4)

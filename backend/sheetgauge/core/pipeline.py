@@ -85,6 +85,7 @@ class MeasureOptions:
     max_contour_points: int = 2000
     edge_refiner: str = "erf"
     exact_wall: bool = True
+    check_thickness: bool = True
     uncertainty: UncertaintyModel | None = None
     calibration_record: dict | None = None
 
@@ -139,6 +140,7 @@ class MeasurementResult:
     warnings: list = field(default_factory=list)
     alignment: dict | None = None
     profile: dict | None = None
+    thickness_check: dict | None = None
     max_contour_points: int = 2000
 
     def dimension(self, name: str) -> Dimension:
@@ -188,6 +190,8 @@ class MeasurementResult:
             d["alignment"] = self.alignment
         if self.profile is not None:
             d["profile"] = self.profile
+        if self.thickness_check is not None:
+            d["thickness_check"] = self.thickness_check
         return d
 
 
@@ -278,6 +282,44 @@ def _find_contours(g: np.ndarray, level: float, opt: MeasureOptions):
     return out
 
 
+def _check_thickness(g, Q, m, t, delta, pf, T, n_max: int = 200):
+    """Is the thickness consistent with the wall crescents in the image?
+
+    On the widest crescents (Δ > 1.5 σ), the double-step model is refitted
+    with the crescent widths scaled by k (wall grey re-estimated each time); the k of
+    least squared residual, times T, estimates the thickness seen.  None when no
+    crescent is wide enough to tell.
+    """
+    sigma = float(np.median(pf.sigma))
+    sel = np.flatnonzero(pf.ok & (delta > 1.5 * sigma))
+    if len(sel) < 30:
+        return None
+    sel = sel[np.argsort(-delta[sel])[:n_max]]
+    ks = np.array([0.5, 0.7, 0.85, 1.0, 1.15, 1.35, 1.6, 2.0])
+    sse = []
+    for k in ks:
+        f = fit_edge_profiles(g, Q[sel], m[sel], t[sel], k * delta[sel], sigma_px=sigma, wall_sample=n_max)
+        sse.append(float(np.sum(f.rms[f.ok] ** 2)) / max(int(f.ok.sum()), 1))
+    sse = np.array(sse)
+    i = int(np.argmin(sse))
+    k = ks[i]
+    if 0 < i < len(ks) - 1:  # parabola through the neighbours
+        x0, x1, x2 = ks[i - 1 : i + 2]
+        y0, y1, y2 = sse[i - 1 : i + 2]
+        den = (x0 - x1) * (x0 - x2) * (x1 - x2)
+        A = (x2 * (y1 - y0) + x1 * (y0 - y2) + x0 * (y2 - y1)) / den
+        B = (x2 * x2 * (y0 - y1) + x1 * x1 * (y2 - y0) + x0 * x0 * (y1 - y2)) / den
+        if A > 0:
+            k = float(np.clip(-B / (2 * A), x0, x2))
+    est = k * T
+    return {
+        "estimated_mm": round(float(est), 3),
+        "used_mm": float(T),
+        "n_points": int(len(sel)),
+        "consistent": bool(abs(est - T) <= max(0.5, 0.2 * T)),
+    }
+
+
 def _merge_profiles(a, b, sel):
     """``a`` with the entries at ``sel`` replaced by ``b`` (ProfileFit arrays)."""
     from dataclasses import fields, replace
@@ -347,6 +389,7 @@ def measure_part(
         raise MeasurementError(f"thickness {T} mm is implausible for a camera {plane.camera_height_mm:.0f} mm above the plane")
     T_geo = T if (T is not None and mm_mode) else 0.0
     T_proj = T_geo if opt.thickness_correction else 0.0
+    thickness_check = None
 
     # 1. prepare
     t0 = time.perf_counter()
@@ -412,6 +455,13 @@ def measure_part(
                 pf2 = fit_edge_profiles(g, Q[redo], mvec[redo], tvec[redo], np.where(visible[redo], delta[redo], 0.0),
                                         sigma_px=float(np.median(pf.sigma)))
                 pf = _merge_profiles(pf, pf2, redo)
+        if mm_mode and T_geo > 0 and opt.check_thickness:
+            thickness_check = _check_thickness(g, Q, mvec, tvec, delta, pf, T_geo)
+            if thickness_check is not None and not thickness_check["consistent"]:
+                warnings.append(
+                    f"the walls seen in the image fit a thickness of about {thickness_check['estimated_mm']:.1f} mm, "
+                    f"not the {T_geo:g} mm used: check the thickness (dimensions may be off)"
+                )
         s_up = pf.s0 + np.where(visible, delta, 0.0)
         s_low = np.where(visible, pf.s0, np.nan)
         ok = pf.ok & ~border
@@ -589,5 +639,6 @@ def measure_part(
         warnings=warnings,
         alignment=alignment,
         profile=profile,
+        thickness_check=thickness_check,
         max_contour_points=opt.max_contour_points,
     )
