@@ -86,9 +86,14 @@ import numpy as np
 from scipy.special import ndtr
 
 __all__ = [
+    "DEFAULT_REFINER",
     "EdgePoints",
     "EdgeError",
+    "ProfileFit",
     "REFINERS",
+    "SAMPLINGS",
+    "axis_profiles",
+    "refine_profiles",
     "canny_thresholds",
     "coarse_edges",
     "correct_curvature",
@@ -311,28 +316,16 @@ def sample_profiles(image: np.ndarray, xy: np.ndarray, normals: np.ndarray,
 
 
 @dataclass(frozen=True)
-class _Fit:
+class ProfileFit:
+    """One refiner's result on N profiles: edge offset ``t`` along the sampling
+    direction (in samples), grey ``contrast``, blur ``sigma`` (in samples), RMS
+    ``residual`` (grey) and ``ok`` (the fit converged to an edge inside the window)."""
+
     t: np.ndarray
     contrast: np.ndarray
     sigma: np.ndarray
     residual: np.ndarray
     ok: np.ndarray
-
-
-def _solve_batched(JtJ: np.ndarray, Jtr: np.ndarray) -> np.ndarray:
-    """Solve N small SPD systems; singular ones give a zero step."""
-    n, p, _ = JtJ.shape
-    d = np.einsum("nii->ni", JtJ)
-    A = JtJ + (1e-9 * (d.max(axis=1) + 1e-30))[:, None, None] * np.eye(p)
-    try:
-        return np.linalg.solve(A, Jtr[..., None])[..., 0]
-    except np.linalg.LinAlgError:
-        out = np.zeros_like(Jtr)
-        det = np.linalg.det(A)
-        ok = np.abs(det) > 1e-300
-        if ok.any():
-            out[ok] = np.linalg.solve(A[ok], Jtr[ok][..., None])[..., 0]
-        return out
 
 
 def _moment_step(PT: np.ndarray, u: np.ndarray):
@@ -356,7 +349,7 @@ def _moment_step(PT: np.ndarray, u: np.ndarray):
     return t, h1, h2, ok
 
 
-def _refine_moments(P: np.ndarray, u: np.ndarray) -> _Fit:
+def _refine_moments(P: np.ndarray, u: np.ndarray) -> ProfileFit:
     """Tabatabai–Mitchell moment-preserving step on the K samples: the first three
     sample moments ``m_i = p1 h1^i + p2 h2^i`` give the levels ``h1 < h2`` and the dark
     fraction ``p1``; the edge is where the dark run ends, ``u_0 - h/2 + K h p1``."""
@@ -366,7 +359,7 @@ def _refine_moments(P: np.ndarray, u: np.ndarray) -> _Fit:
     model = np.where(u[None, :] < t[:, None], h1[:, None], h2[:, None])
     res = np.sqrt(np.mean((P - model) ** 2, axis=1))
     sig = _sigma_from_slope(P, u, t, contrast)
-    return _Fit(t, contrast, sig, res, ok)
+    return ProfileFit(t, contrast, sig, res, ok)
 
 
 def _sigma_from_slope(P, u, t, contrast):
@@ -376,7 +369,7 @@ def _sigma_from_slope(P, u, t, contrast):
     return contrast / (_SQRT2PI * slope)
 
 
-def _refine_cubic(P: np.ndarray, u: np.ndarray) -> _Fit:
+def _refine_cubic(P: np.ndarray, u: np.ndarray) -> ProfileFit:
     """Paper 000, sec. 2.2, eq. 4: LSQ cubic, edge at the inflection -b / (3a)."""
     V = np.vander(u, 4)  # columns u^3, u^2, u, 1
     coef = P @ np.linalg.pinv(V).T  # (N, 4) = a, b, c, d
@@ -390,7 +383,7 @@ def _refine_cubic(P: np.ndarray, u: np.ndarray) -> _Fit:
     with np.errstate(divide="ignore", invalid="ignore"):
         sig = contrast / (_SQRT2PI * slope)
     ok = np.isfinite(t) & (slope > 0) & (a < 0)
-    return _Fit(t, contrast, sig, res, ok)
+    return ProfileFit(t, contrast, sig, res, ok)
 
 
 def _natural_spline_matrix(K: int, h: float) -> np.ndarray:
@@ -404,7 +397,7 @@ def _natural_spline_matrix(K: int, h: float) -> np.ndarray:
     return np.linalg.solve(A, Bm)
 
 
-def _refine_spline(P: np.ndarray, u: np.ndarray) -> _Fit:
+def _refine_spline(P: np.ndarray, u: np.ndarray) -> ProfileFit:
     """Natural cubic spline through the samples; edge at the zero of its second
     derivative (linear between knots) in the steepest interval."""
     K = P.shape[1]
@@ -430,10 +423,10 @@ def _refine_spline(P: np.ndarray, u: np.ndarray) -> _Fit:
     with np.errstate(divide="ignore", invalid="ignore"):
         sig = contrast / (_SQRT2PI * slope)
     res = np.zeros(P.shape[0])  # an interpolant has no residual
-    return _Fit(t, contrast, sig, res, ok & (slope > 0))
+    return ProfileFit(t, contrast, sig, res, ok & (slope > 0))
 
 
-def _refine_gaussian(P: np.ndarray, u: np.ndarray, iters: int = 4) -> _Fit:
+def _refine_gaussian(P: np.ndarray, u: np.ndarray, iters: int = 4) -> ProfileFit:
     """Paper 001, sec. 2, eq. 1: least-squares Gaussian ``k h / sqrt(2 pi s^2)
     exp(-(x - mu)^2 / 2 s^2)`` fitted to the first differences ``D_j = g_{j+1} - g_j``
     at the midpoints ``x_j``; the edge is ``mu``.  Started from Caruana's weighted
@@ -480,7 +473,7 @@ def _refine_gaussian(P: np.ndarray, u: np.ndarray, iters: int = 4) -> _Fit:
         model = (k * h) * np.exp(-0.5 * z**2) / (_SQRT2PI * s)
         res = np.sqrt(np.mean((DT - model) ** 2, axis=0))
     ok = np.isfinite(mu) & (k > 0) & (mu > x[0]) & (mu < x[-1])
-    return _Fit(mu, k, s, res, ok)
+    return ProfileFit(mu, k, s, res, ok)
 
 
 def _solve_spd(M: list[list[np.ndarray]], b: list[np.ndarray]) -> list[np.ndarray]:
@@ -552,7 +545,7 @@ _KAPPA_STRAIGHT = 0.02  # 1/px: below this (R > 50 px) the edge is fitted as str
 
 
 def _refine_erf(P: np.ndarray, u: np.ndarray, iters: int = 2, step: np.ndarray | None = None,
-                kappa: np.ndarray | None = None, blur: float | None = None) -> _Fit:
+                kappa: np.ndarray | None = None, blur: float | None = None) -> ProfileFit:
     """Erf fit (:func:`_fit_erf`), with the curved-edge geometry only where it matters
     (``|kappa| > 0.02``/px, radius < 50 px: the straight model is within 3e-4 px
     beyond that and twice as cheap)."""
@@ -573,13 +566,13 @@ def _refine_erf(P: np.ndarray, u: np.ndarray, iters: int = 2, step: np.ndarray |
         arr[~curved] = getattr(a, name)
         arr[curved] = getattr(b, name)
         out[name] = arr
-    return _Fit(**out)
+    return ProfileFit(**out)
 
 
 _KAPPA_REFIT = 0.05  # 1/px (R < 20 px): refit with the curvature moved onto the edge
 
 
-def _curved_fit(P, u, iters, c, kappa, blur) -> _Fit:
+def _curved_fit(P, u, iters, c, kappa, blur) -> ProfileFit:
     """Erf fit with curvature; where the edge is tightly curved, a second fit with the
     curvature carried from the coarse pixel onto the edge.
 
@@ -599,11 +592,11 @@ def _curved_fit(P, u, iters, c, kappa, blur) -> _Fit:
     out = {name: getattr(f, name).copy() for name in ("t", "contrast", "sigma", "residual", "ok")}
     for name in out:
         out[name][tight] = getattr(g, name)
-    return _Fit(**out)
+    return ProfileFit(**out)
 
 
 def _fit_erf(P: np.ndarray, u: np.ndarray, iters: int = 2, step: np.ndarray | None = None,
-             kappa: np.ndarray | None = None, blur: np.ndarray | None = None) -> _Fit:
+             kappa: np.ndarray | None = None, blur: np.ndarray | None = None) -> ProfileFit:
     """ML fit of ``A + B Phi(d_k(t) / s)``: Gauss–Newton over (A, B, t, s), batched.
 
     ``d_k(t)`` is the signed distance (bright side positive) of sample ``k``, at
@@ -701,7 +694,7 @@ def _fit_erf(P: np.ndarray, u: np.ndarray, iters: int = 2, step: np.ndarray | No
     ok = np.isfinite(t) & (B > 0) & (t > u[0]) & (t < u[-1])
     # s is along the normal; report it in sampling-direction units like the other
     # refiners (the caller multiplies by c)
-    return _Fit(t, B, s / c, res, ok)
+    return ProfileFit(t, B, s / c, res, ok)
 
 
 _REFINER_FUNCS = {
@@ -720,7 +713,7 @@ _REFINER_FUNCS = {
 _HALF = {"erf": 5, "cubic": 3, "gaussian": 4, "moments": 5, "spline": 3}
 
 
-def refine_profiles(P: np.ndarray, offsets: np.ndarray, refiner: str = DEFAULT_REFINER) -> _Fit:
+def refine_profiles(P: np.ndarray, offsets: np.ndarray, refiner: str = DEFAULT_REFINER) -> ProfileFit:
     """Run one refiner on profiles ``P`` (N, K) sampled at ``offsets`` (K,)."""
     if refiner not in _REFINER_FUNCS:
         raise EdgeError(f"unknown refiner {refiner!r}; choose one of {REFINERS}")
