@@ -251,3 +251,14 @@ def test_part_cut_by_the_image_border_matches_a_larger_sensor(sigma):
     for name in ("dark", "top"):
         assert np.abs(a.full(name) - b.full(name)[100 : 100 + h, 100 : 100 + w]).max() < 1e-9
     assert a.full("dark")[:, 0].mean() > 0.5  # the part does reach the border
+
+
+def test_part_rejects_holes_outside_or_overlapping_and_contains_is_exact():
+    outer = small_part().outer
+    with pytest.raises(ValueError, match="outside"):
+        Part("x", outer, (CircleHole("A", (29.0, 0.0), 6.0),))
+    with pytest.raises(ValueError, match="overlap"):
+        Part("x", outer, (CircleHole("A", (0.0, 0.0), 6.0), CircleHole("B", (5.0, 0.0), 6.0)))
+    p = small_part()
+    pts = np.random.default_rng(2).uniform([-32, -22], [32, 22], (5000, 2))
+    assert np.array_equal(p.contains(pts), _inside_small_part(pts))

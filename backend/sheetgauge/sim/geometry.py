@@ -273,10 +273,35 @@ class Contour:
                 out.append((piece, bool(np.dot(n, p - N) > 0)))
         return out
 
-    def contains(self, xy: np.ndarray, sagitta_mm: float = 1e-4) -> np.ndarray:
-        """Even-odd inside test of points (N, 2) against a fine polygon of the contour."""
-        poly = self.sample(max(self.length / 4000, 0.05), sagitta_mm)
-        return _points_in_polygon(np.asarray(xy, dtype=np.float64).reshape(-1, 2), poly)
+    def contains(self, xy: np.ndarray) -> np.ndarray:
+        """Exact even-odd inside test of points (N, 2): crossings of the ray toward +x
+        with each line and arc, counted analytically (vectorised over points)."""
+        P = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        px, py = P[:, 0], P[:, 1]
+        count = np.zeros(len(P), dtype=np.int64)
+        for prim in self.primitives:
+            if isinstance(prim, Line):
+                (x0, y0), (x1, y1) = prim.p0, prim.p1
+                if y0 == y1:
+                    continue
+                crosses = (y0 > py) != (y1 > py)
+                xint = x0 + (py - y0) * (x1 - x0) / (y1 - y0)
+                count += crosses & (xint > px)
+            else:
+                cx, cy = prim.center
+                dy = py - cy
+                h2 = prim.radius**2 - dy * dy
+                ok = h2 > 0
+                h = np.sqrt(np.where(ok, h2, 0.0))
+                for sgn in (1.0, -1.0):
+                    xi = cx + sgn * h
+                    ang = np.arctan2(dy, xi - cx)
+                    if prim.sweep_rad > 0:
+                        on = np.mod(ang - prim.start_rad, _TAU) <= prim.sweep_rad
+                    else:
+                        on = np.mod(prim.start_rad - ang, _TAU) <= -prim.sweep_rad
+                    count += ok & on & (xi > px)
+        return (count % 2) == 1
 
     def to_dict(self) -> dict:
         return {"primitives": [p.to_dict() for p in self.primitives]}
@@ -284,20 +309,6 @@ class Contour:
     @classmethod
     def from_dict(cls, d: dict) -> "Contour":
         return cls(tuple(_primitive_from_dict(p) for p in d["primitives"]))
-
-
-def _points_in_polygon(pts: np.ndarray, poly: np.ndarray, chunk: int = 4096) -> np.ndarray:
-    a = poly
-    b = np.roll(poly, -1, axis=0)
-    out = np.zeros(len(pts), dtype=bool)
-    for s in range(0, len(pts), chunk):
-        P = pts[s : s + chunk]
-        x, y = P[:, 0:1], P[:, 1:2]
-        cond = (a[None, :, 1] > y) != (b[None, :, 1] > y)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xint = a[None, :, 0] + (y - a[None, :, 1]) * (b[None, :, 0] - a[None, :, 0]) / (b[None, :, 1] - a[None, :, 1])
-        out[s : s + chunk] = (np.sum(cond & (x < xint), axis=1) % 2) == 1
-    return out
 
 
 def rounded_polygon(vertices: Sequence[Sequence[float]], radii: Sequence[float] | float = 0.0) -> Contour:
@@ -484,8 +495,29 @@ class Part:
             object.__setattr__(self, "outer", self.outer.reversed())
             object.__setattr__(self, "lines", {k: n - 1 - v for k, v in self.lines.items()})
         for k, v in self.lines.items():
-            if not isinstance(self.outer.primitives[v], Line):
+            if not 0 <= v < len(self.outer.primitives) or not isinstance(self.outer.primitives[v], Line):
                 raise ValueError(f"named line {k!r} is not a straight segment of the outer contour")
+        self._check_holes()
+
+    def _check_holes(self) -> None:
+        """Holes must lie inside the outer contour and must not overlap each other."""
+        names = [h.name for h in self.holes]
+        if len(set(names)) != len(names):
+            raise ValueError(f"hole names must be unique, got {names}")
+        rims = []
+        for h in self.holes:
+            c = h.contour()
+            rims.append(c.sample(max(c.length / 256, 1e-3), 1e-3))
+        if rims:
+            inside = self.outer.contains(np.concatenate(rims))
+            if not inside.all():
+                k = int(np.argmin(inside))
+                owner = np.searchsorted(np.cumsum([len(r) for r in rims]), k, side="right")
+                raise ValueError(f"hole {self.holes[owner].name!r} reaches outside the outer contour")
+        for i, h in enumerate(self.holes):
+            for j in range(i + 1, len(self.holes)):
+                if np.any(self.holes[j].signed_distance(rims[i]) < 0) or np.any(h.signed_distance(rims[j]) < 0):
+                    raise ValueError(f"holes {h.name!r} and {self.holes[j].name!r} overlap")
 
     # -- geometry -----------------------------------------------------------------
     def contours(self) -> list[tuple[str, str, Contour]]:
