@@ -66,3 +66,18 @@ def test_edge_noise_has_the_requested_sigma_and_seed_repeats():
     c, _ = render_edge(90.0, 0.0, 1.0, size=(200, 200), bits=None, noise_dn=0.0)
     assert np.array_equal(a, b)
     assert abs(np.std(a - c) - 2.0) < 0.05
+
+
+@pytest.mark.parametrize("sigma", [0.85, 1.0, 1.5])
+def test_50_percent_crossing_of_a_blurred_edge_is_the_true_edge_to_0_01_px(sigma):
+    from scipy.interpolate import CubicSpline
+
+    errs = []
+    for off in np.linspace(-0.5, 0.5, 11):
+        img, truth = render_edge(0.0, off, sigma, size=(40, 8), bits=None, dark_dn=0.0, bright_dn=1.0)
+        cs = CubicSpline(np.arange(40.0), img[4])
+        x50 = [t for t in cs.solve(0.5) if 5 < t < 35]
+        assert len(x50) == 1
+        errs.append(x50[0] - truth.point_px[0])
+    # the spline's own interpolation error is a few thousandths of a px at these blurs
+    assert np.max(np.abs(errs)) < 0.01
