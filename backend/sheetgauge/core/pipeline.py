@@ -228,7 +228,9 @@ def _levels(g: np.ndarray, full_scale: float) -> tuple[float, float, float]:
     dark = float(np.median(sub[sub <= t]))
     bright = float(np.median(sub[sub > t])) if (sub > t).any() else hi
     noise = float(1.4826 * np.median(np.abs(sub[sub > t] - bright))) if (sub > t).any() else 0.0
-    if bright - dark < max(0.05 * full_scale, 8.0 * noise):
+    # (16-bit containers often hold 10-12-bit data: judge contrast against the
+    # backlight's own level, not the container's full scale)
+    if bright - dark < max(0.15 * abs(bright), 8.0 * noise, 1e-3 * full_scale):
         raise NoPartError(
             f"no part in the image: no dark part on a bright backlight (grey levels {dark:.0f} and {bright:.0f})"
         )
@@ -537,7 +539,8 @@ def measure_part(
         if oki.sum() < 8:
             warnings.append(f"contour {i} ({kind}) has too few valid edge points to fit")
             continue
-        feats = segment_contour(xi, tol=opt.segment_tol_px * scale, valid=oki, closed=True)
+        feats = segment_contour(xi, tol=opt.segment_tol_px * scale, valid=oki, closed=True,
+                                circle_tol=2.0 * opt.segment_tol_px * scale)
         if feats.circle is not None:
             nC += 1
             cf = feats.circle
