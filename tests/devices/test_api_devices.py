@@ -201,3 +201,12 @@ def test_bad_requests_are_4xx(client):
     assert r.status_code == 422 and r.json()["error"]["code"] == "laser_calibration_invalid"
     r = client.post("/api/v1/captures", json={"part_id": "nope", "calibration_id": "none"})
     assert r.status_code == 404
+
+
+def test_part_not_under_the_laser_is_a_clear_422_and_stores_nothing(client):
+    _calibrate_laser(client, heights=(0.0, 6.0))
+    client.put("/api/v1/devices/sim/scene", json={"offset_mm": [30.0, 25.0]})  # the beam now misses the part
+    r = client.post("/api/v1/captures", json={"calibration_id": "none"})
+    assert r.status_code == 422 and r.json()["error"]["code"] == "laser_spot_not_found"
+    assert "bare backlight" in r.json()["error"]["message"]
+    assert client.get("/api/v1/measurements").json()["items"] == []

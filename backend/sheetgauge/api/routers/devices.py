@@ -230,7 +230,8 @@ async def post_capture(
         try:
             st = await run_in_threadpool(thickness_from_spot, frames.spot, frames.backlit, laser_rec)
         except ValueError as exc:
-            raise ApiError(422, "laser_spot_not_found", f"laser: thickness from the spot frame: {exc}") from None
+            also = f" (and: {'; '.join(frames.warnings)})" if frames.warnings else ""
+            raise ApiError(422, "laser_spot_not_found", f"laser: thickness from the spot frame: {exc}{also}") from None
         thickness = st.thickness_mm
         capture.update(st.to_dict())
     elif source == "displacement":
