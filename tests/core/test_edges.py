@@ -223,6 +223,10 @@ def test_bad_input_raises_value_errors():
         detect_edges(img.astype(np.int64))
     with pytest.raises(EdgeError):
         detect_edges(img, roi=(0, 0, 0, 5))
+    bad = img.copy()
+    bad[3, 3] = np.nan
+    with pytest.raises(EdgeError):
+        detect_edges(bad)
     assert issubclass(EdgeError, ValueError)
 
 

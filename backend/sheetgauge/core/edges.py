@@ -162,6 +162,8 @@ def _as_gray(image: np.ndarray) -> np.ndarray:
         raise EdgeError(f"unsupported image dtype {img.dtype} (use uint8, uint16 or float)")
     if img.shape[0] < 8 or img.shape[1] < 8:
         raise EdgeError(f"image too small for edge detection: {img.shape}")
+    if img.dtype.kind == "f" and not np.isfinite(img).all():
+        raise EdgeError("image has non-finite (nan / inf) pixels")
     return img
 
 
