@@ -179,3 +179,23 @@ def test_bad_options_are_rejected(station):
         measure_part(img, options={"method": "magic"})
     with pytest.raises(MeasurementError, match="unknown"):
         measure_part(img, options={"nope": 1})
+
+
+@pytest.mark.slow
+def test_full_size_paper_part_5mm_meets_the_goal():
+    """Paper 000's experiment at full size (3296 x 2472, 5 mm): L1-L5 within 0.01 mm."""
+    from measure_synth import program_from_sim
+
+    from sheetgauge.core.parts import PartProgram
+    from sheetgauge.sim import SimStation, paper_part
+
+    part = paper_part(5.0)
+    img, truth = SimStation.default().render_part(part, offset_mm=(3.0, -2.0), rotation_deg=0.5, seed=21)
+    prog = PartProgram.from_dict(program_from_sim(part))
+    r = measure_part(img, camera=truth.camera(), plane=truth.plane(), thickness_mm=5.0, part=prog)
+    by = {d.name: d for d in r.dimensions}
+    for n in ("L1", "L2", "L3", "L4", "L5"):
+        assert abs(by[n].value - truth.dimensions[n]) < 0.01, n
+    for n in ("dA", "dC", "dF", "dO"):
+        assert abs(by[n].value - truth.dimensions[n]) < 0.015, n
+    assert r.verdict == "pass"
