@@ -278,3 +278,23 @@ def test_unknown_paths_methods_and_ids(api, method, path, status, code):
     r = api.request(method, path)
     assert r.status_code == status, r.text
     assert error_code(r) == code
+
+
+def test_input_the_core_cannot_measure_is_422_when_the_post_waits(app_factory):
+    client = app_factory(sync_wait_s=60)
+    blank = encode(np.full((60, 80), 200, np.uint8), ".png")
+    r = post_measurement(client, blank)
+    assert r.status_code == 422, r.text
+    assert error_code(r) == "invalid_input"
+    message = r.json()["error"]["message"]
+    assert "no part" in message  # the core's reason, passed on
+    mid = message.rsplit("measurement ", 1)[1].split()[0]
+    rec = client.get(f"/api/v1/measurements/{mid}").json()
+    assert rec["status"] == "failed" and rec["error_code"] == "invalid_input" and rec["dimensions"] is None
+
+
+def test_a_measurement_finished_while_the_post_waits_is_201(app_factory):
+    client = app_factory(sync_wait_s=60)
+    r = post_measurement(client, png())
+    assert r.status_code == 201, r.text
+    assert r.json()["status"] == "done" and r.json()["units"] == "px"
