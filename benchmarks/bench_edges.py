@@ -261,11 +261,12 @@ def bench_table1(trials=400, seed=1):
             f"{reading} {level:g} (sigma_n={sn:.4g})",
             *(f"{res[r][0]:.4f} / {res[r][1]:.4f}" for r in REFINERS),
             f"{res['erf'][2]:+.4f}",
+            f"{100 * res['erf'][3]:.1f} %",
             f"{bound:.4f} / {bound / math.sqrt(k):.4f}" if sn else "0",
             (f"{res['erf'][0] / bound:.2f}" if sn else "-"),
             (" / ".join(f"{v:.4f}" for v in pap) if pap else "-"),
         ])
-    head = ["noise", *(f"{r}: row / pooled" for r in REFINERS), "erf bias",
+    head = ["noise", *(f"{r}: row / pooled" for r in REFINERS), "erf bias", "erf rows kept",
             "CRLB row / pooled (k=51)", "erf row / CRLB", "paper: spline / moment / gaussian"]
     fac = free_level_factor(s_eff)
     text = (
@@ -274,7 +275,11 @@ def bench_table1(trials=400, seed=1):
         f"(k = {k}); every refiner started at pixel row 100 with the normal (0, -1) (as `refine_edges`); "
         f"{trials} noise realisations per row. RMS error per row and pooled (mean of the 51 columns per "
         f"realisation); effective blur {s_eff:.3f} px. The one-row bound assumes the grey levels known; the "
-        f"erf fit estimates them and the blur, which costs a factor {fac:.2f} for its 11-sample window.\n\n"
+        f"erf fit estimates them and the blur, which costs a factor {fac:.2f} for its 11-sample window. "
+        f"Under the variance reading (sigma_n = 0.14 and 0.2 against a 0.82 step) single-row fits break "
+        f"down: rows whose fit leaves the +-1.5 px window are rejected (not kept), and since the window "
+        f"starts 0.5 px off the truth the rejections are lopsided, which is the bias shown; NOTES.md rules "
+        f"this reading out (the paper's figures would be far below the bound).\n\n"
         + md_table(head, rows_out)
     )
     return text, raw
