@@ -75,9 +75,21 @@ def calibrate_station(st: SimStation):
     return res
 
 
+MISSING: list[str] = []
+
+
 def measure(img, cam, plane, T, prog, **opt):
     r = measure_part(img, camera=cam, plane=plane, thickness_mm=T, part=prog, options=opt or None)
     return {d.name: d for d in r.dimensions}, r
+
+
+def err(dims, nominal, name, where=""):
+    """measured - true, NaN (and noted) when the feature was not found."""
+    v = dims[name].value
+    if v is None:
+        MISSING.append(f"{name} {where}".strip())
+        return float("nan")
+    return v - nominal[name]
 
 
 def main() -> None:
@@ -117,11 +129,12 @@ def main() -> None:
                 images[T] = (img, truth)
             nominal = truth.dimensions
             dt, _ = measure(img, truth.camera(), truth.plane(), T, prog)
-            errs_t.append([dt[n].value - nominal[n] for n in NAMES])
-            errs_d.append([dt[n].value - nominal[n] for n in ("dA", "dC", "dF", "dO")])
+            where = f"(T={T:g}, placement {k})"
+            errs_t.append([err(dt, nominal, n, where) for n in NAMES])
+            errs_d.append([err(dt, nominal, n, where) for n in ("dA", "dC", "dF", "dO")])
             if have_cal:
                 dc, rc = measure(img, cam_c, plane_c, T, prog, uncertainty=unc)
-                errs_c.append([dc[n].value - nominal[n] for n in NAMES])
+                errs_c.append([err(dc, nominal, n, where + " calibrated") for n in NAMES])
                 if k == 0:
                     unc_row = [dc[n].uncertainty for n in NAMES]
             ddm, _ = measure(img, truth.camera(), truth.plane(), T, prog, method="distance_mean")
@@ -138,15 +151,15 @@ def main() -> None:
             rows_main.append([
                 f"{T:g}", n,
                 f"{nominal[n]:.3f}",
-                f"{ec[:, j].max():.4f}" if ec is not None else "n/a",
-                f"{et[:, j].max():.4f}",
+                f"{np.nanmax(ec[:, j]):.4f}" if ec is not None else "n/a",
+                f"{np.nanmax(et[:, j]):.4f}",
                 f"{unc_row[j]:.4f}" if have_cal else "n/a",
                 f"{paper[j]:.3f}" if paper else (f"{PAPER_T3_L5[T]:.3f}" if n == "L5" else "–"),
             ])
-        worst[T] = dict(cal=float(ec.max()) if ec is not None else None, true=float(et.max()), diam=float(ed.max()))
+        worst[T] = dict(cal=float(np.nanmax(ec)) if ec is not None else None, true=float(np.nanmax(et)), diam=float(np.nanmax(ed)))
         rows_cmp.append([
             f"{T:g}",
-            f"{et.max():.4f}", f"{ed.max():.4f}",
+            f"{np.nanmax(et):.4f}", f"{np.nanmax(ed):.4f}",
             f"{np.nanmax(edm[:, :5]):.4f}", f"{np.nanmax(edm[:, 5:]):.4f}",
         ])
         print(f"T={T}: max |error| L1-L5 calibrated {worst[T]['cal']}, true camera {worst[T]['true']:.4f}, diameters {worst[T]['diam']:.4f}")
@@ -230,6 +243,7 @@ def main() -> None:
         f"median {np.median(times):.0f} ms of {len(times)} (min {np.min(times):.0f}); pixel mode median {np.median(times_px):.0f} ms. "
         "Median stage times (ms): " + ", ".join(f"{k} {v:.0f}" for k, v in med.items()) + ". Goal 200 ms."
     )
+    body.append("\nFeatures not found: " + (", ".join(MISSING) if MISSING else "none") + ".")
     body.append(f"\nTotal benchmark time {time.time() - t_start:.0f} s{' (quick mode)' if QUICK else ''}.")
     write_section("measurement", "Measurement: paper 000's experiment on simulated images", "\n".join(body))
 

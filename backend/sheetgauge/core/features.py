@@ -57,7 +57,13 @@ def _dev_ok(res: np.ndarray, tol: float) -> bool:
     return bool(np.percentile(a, 98) <= tol and a.max() <= 4 * tol)
 
 
+def _thin(pts: np.ndarray, n_max: int = 500) -> np.ndarray:
+    """An evenly strided subset for the accept/split tests (the final fits use all)."""
+    return pts if len(pts) <= n_max else pts[:: int(np.ceil(len(pts) / n_max))]
+
+
 def _try_line(pts: np.ndarray, tol: float) -> LineFit | None:
+    pts = _thin(pts)
     try:
         f = fit_line(pts, max_rounds=1)
     except FitError:
@@ -67,6 +73,7 @@ def _try_line(pts: np.ndarray, tol: float) -> LineFit | None:
 
 def _try_arc(pts: np.ndarray, tol: float, max_radius: float) -> CircleFit | None:
     # screen with the algebraic fit (cheap); only candidates get the geometric fit
+    pts = _thin(pts)
     try:
         c, r = fit_circle_algebraic(pts)
     except FitError:
@@ -238,6 +245,8 @@ def segment_contour(
             lf = LineFit(**{**lf.__dict__, "p1": lf.point + t[0] * lf.direction, "p2": lf.point + t[1] * lf.direction})
             segments.append(Segment("line", idx, lf))
         else:
+            if len(idx) < max(min_points, 12):
+                continue  # a blurred (concave) corner, not a drawn arc
             core = idx[trim:-trim] if len(idx) > 2 * trim + min_points else idx
             try:
                 cf = fit_circle(P[core])
