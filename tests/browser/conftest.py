@@ -188,6 +188,10 @@ def sim_images(tmp_path_factory):
     img2, _ = st.render_part(small_part(0.0), offset_mm=(1.5, -1.0), rotation_deg=2.0, seed=4)
     out["part2"] = d / "small_part_2.png"
     cv2.imwrite(str(out["part2"]), img2)
+    # a 3 mm thick part: the wall is seen inside the holes, so lower edges appear
+    img3, _ = st.render_part(small_part(3.0), seed=5)
+    out["thick"] = d / "small_part_3mm.png"
+    cv2.imwrite(str(out["thick"]), img3)
     tgt = target_from_dict(GRID)
     out["poses"] = []
     for i, kw in enumerate(POSES):

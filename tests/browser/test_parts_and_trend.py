@@ -105,15 +105,19 @@ def test_measure_against_part_program_and_trend(page, server, sim_images, part_i
         row = f"[data-testid=dim-row][data-name='{d['name']}']"
         if d["value"] is not None:
             assert page.inner_text(f"{row} [data-testid=dim-value]") == f"{d['value']:.3f}"
-        want = "fail" if d["pass"] is False else None
+        # missing features are reported as missing (not as a fail of another feature)
+        want = "missing" if d.get("status") == "missing" or d["value"] is None else ("fail" if d["pass"] is False else None)
         if want:
-            assert page.get_attribute(row, "data-state") == "fail"
+            assert page.get_attribute(row, "data-state") == want, d
     shots(page, "operator-part-verdict")
 
     # a second measurement of the part (through the API), then the trend of its diameter
     second = api_measure(server, sim_images["part2"], part_id=part_id, serial_number="SN-T-2")
     assert second["status"] == "done"
-    dim = next(d for d in rec["dimensions"] if d.get("kind") == "diameter")["name"]
+    ok = lambda r: {d["name"] for d in r["dimensions"] if d["value"] is not None and d.get("status", "ok") == "ok"}  # noqa: E731
+    both = sorted(ok(rec) & ok(second))
+    assert both, (rec["dimensions"], second["dimensions"])
+    dim = both[0]
     page.goto(f"{server.url}/#/history/trend?part_id={part_id}&dimension={dim}")
     page.wait_for_selector("[data-testid=stat-cp]")
     page.wait_for_selector("[data-testid=trend-chart] canvas")

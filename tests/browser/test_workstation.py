@@ -175,6 +175,35 @@ def test_operator_measures_simulated_part(page, server, sim_images, shots, activ
     shots(page, "operator-result")
 
 
+def test_thick_part_shows_lower_edges_in_another_colour(page, server, sim_images, shots, active_calibration):
+    sign_in(page, server)
+    page.set_input_files("[data-testid=image-file]", str(sim_images["thick"]))
+    page.click("text=More: serial, station, thickness, laser image")
+    page.fill("input[name=thickness_mm]", "3")
+    page.click("[data-testid=measure]")
+    wait_result(page)
+    mid = page.url.split("#/measure/")[1]
+    with server.client() as c:
+        rec = c.get(f"/measurements/{mid}").json()
+    assert rec["thickness_mm"] == 3.0 and rec["thickness_source"] == "given"
+    n_lower = sum(len(ct.get("lower_px") or []) for ct in rec["contours"])
+    assert n_lower > 0
+    drawn = page.evaluate("sgViewer.items.filter(i => i.layer === 'lower').reduce((n, i) => n + i.pts.length, 0)")
+    assert drawn == n_lower
+    colours = page.evaluate("[...new Set(sgViewer.items.filter(i => i.layer === 'lower' || i.layer === 'upper').map(i => i.layer + ' ' + i.color))]")
+    assert len(colours) == 2, colours
+    # zoom to the round hole: both edges, the wall between them
+    hole = next(d for d in rec["dimensions"] if d.get("kind") == "diameter")
+    page.click(f"[data-testid=dim-row][data-name='{hole['name']}']")
+    page.wait_for_timeout(1500)
+    shots(page, "operator-thick-part-lower-edges")
+    # the lower-edge layer can be hidden and shown again
+    page.uncheck("[data-testid=layers] input[data-layer=lower]")
+    assert page.evaluate("sgViewer.hidden.has('lower')")
+    page.check("[data-testid=layers] input[data-layer=lower]")
+    assert not page.evaluate("sgViewer.hidden.has('lower')")
+
+
 def test_bad_file_gives_readable_message(page, server, sim_images, shots):
     sign_in(page, server)
     page.set_input_files("[data-testid=image-file]", str(sim_images["bad"]))

@@ -287,7 +287,7 @@ export function measurementItems(rec) {
       const centerPx = f.center_px || centroid(pts);
       const it = {
         id: `feat:${f.id}`, type: 'polyline', layer: 'features', priority: 1, pts, closed: kind === 'circle', color: COLORS.fit, width: 1.3,
-        dash: kind === 'arc' ? [6, 4] : null,
+        dash: kind === 'arc' ? [3, 3] : [8, 4], // dashed, so the measured edges show through
         info: {
           title: `${kind === 'circle' ? 'Circle' : 'Arc'} ${f.id}`,
           rows: [
@@ -311,7 +311,7 @@ export function measurementItems(rec) {
     const b = f.p2_px || (mapper ? mapper.map(f.p2) : null);
     if (!a || !b) continue;
     const it = {
-      id: `feat:${f.id}`, type: 'segment', layer: 'features', a, b, color: COLORS.fit, width: 1.3,
+      id: `feat:${f.id}`, type: 'segment', layer: 'features', a, b, color: COLORS.fit, width: 1.3, dash: [8, 4],
       info: {
         title: `Line ${f.id}`,
         rows: [
@@ -358,6 +358,8 @@ export function measurementItems(rec) {
       dimIds.set(i, target ? target.id : null);
     }
   });
+  const order = { features: 0, upper: 1, lower: 2, dimensions: 3 };
+  items.sort((p, q) => (order[p.layer] ?? 9) - (order[q.layer] ?? 9));
   return { items, dimIds, mapper };
 }
 

@@ -312,6 +312,8 @@ export class OverlayViewer {
         const at = cands[0]; x = ox + (at[0] + HALF) * s; y = oy + (at[1] + HALF) * s; rect = [x - w / 2, y - 9, x + w / 2, y + 9];
       }
       if (rect[2] < -50 || rect[3] < -20 || rect[0] > W + 50 || rect[1] > H + 20) continue;
+      if (rect[0] < 2) { x += 2 - rect[0]; rect = [2, rect[1], 2 + w, rect[3]]; }
+      if (rect[2] > W - 2) { x -= rect[2] - (W - 2); rect = [W - 2 - w, rect[1], W - 2, rect[3]]; }
       placed.push(rect);
       ctx.fillStyle = 'rgba(20,22,26,0.82)';
       ctx.fillRect(rect[0], rect[1], w, 18);
