@@ -284,7 +284,7 @@ def _find_contours(g: np.ndarray, level: float, opt: MeasureOptions):
     return out
 
 
-def _check_thickness(g, Q, m, t, delta, pf, T, n_max: int = 200):
+def _check_thickness(g, Q, m, t, delta, pf, T, n_max: int = 150):
     """Is the thickness consistent with the wall crescents in the image?
 
     On the widest crescents (Δ > 1.5 σ), the double-step model is refitted
@@ -297,10 +297,10 @@ def _check_thickness(g, Q, m, t, delta, pf, T, n_max: int = 200):
     if len(sel) < 30:
         return None
     sel = sel[np.argsort(-delta[sel])[:n_max]]
-    ks = np.array([0.5, 0.7, 0.85, 1.0, 1.15, 1.35, 1.6, 2.0])
+    ks = np.array([0.5, 0.7, 0.85, 1.0, 1.2, 1.5, 2.0])
     sse = []
     for k in ks:
-        f = fit_edge_profiles(g, Q[sel], m[sel], t[sel], k * delta[sel], sigma_px=sigma, wall_sample=n_max)
+        f = fit_edge_profiles(g, Q[sel], m[sel], t[sel], k * delta[sel], sigma_px=sigma, wall_sample=n_max, wall_search=(5, 4))
         sse.append(float(np.sum(f.rms[f.ok] ** 2)) / max(int(f.ok.sum()), 1))
     sse = np.array(sse)
     i = int(np.argmin(sse))

@@ -394,6 +394,7 @@ def fit_edge_profiles(
     search: float = 1.6,
     iters: int = 4,
     wall_sample: int = 400,
+    wall_search: tuple[int, int] = (7, 6),
 ) -> ProfileFit:
     """Fit the single- or double-step edge model across the edge at every point.
 
@@ -466,7 +467,7 @@ def fit_edge_profiles(
                 rr = _solve(*sub, Gv, search=search, iters=3, sigma_free=False)
                 return float((rr[5] ** 2).sum())
 
-            fs = np.linspace(0.0, 1.0, 7)
+            fs = np.linspace(0.0, 1.0, wall_search[0])
             es = np.array([sse(f) for f in fs])
             i = int(np.argmin(es))
             # refine around the best grid value by golden-section search
@@ -474,7 +475,7 @@ def fit_edge_profiles(
             gr = (np.sqrt(5) - 1) / 2
             c_, d_ = b_ - gr * (b_ - a_), a_ + gr * (b_ - a_)
             ec, ed = sse(c_), sse(d_)
-            for _ in range(6):
+            for _ in range(wall_search[1]):
                 if ec < ed:
                     b_, d_, ed = d_, c_, ec
                     c_ = b_ - gr * (b_ - a_)
