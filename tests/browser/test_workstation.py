@@ -380,3 +380,25 @@ def test_operator_may_not_review(page, server, history_set):
     page.goto(f"{server.url}/#/calibration")
     err = page.wait_for_selector("[data-testid=error]")
     assert "not available to the role “operator”" in err.inner_text()
+
+
+# ------------------------------------------------------------------ admin
+def test_admin_makes_a_key_shown_once_that_signs_in(page, server, browser_context, shots):
+    sign_in(page, server)
+    page.click("#nav a[data-view=admin]")
+    page.fill("[data-testid=key-name]", "line-3 qa")
+    page.select_option("[data-testid=key-role]", "qa")
+    page.click("[data-testid=create-key]")
+    key = page.inner_text("[data-testid=new-key]")
+    page.wait_for_selector("[data-testid=keys-table] tr[data-name='line-3 qa']")
+    page.wait_for_selector("[data-testid=audit-table] td:has-text('key.create')")
+    shots(page, "admin-keys-audit")
+    with server.client(key) as c:
+        assert c.get("/me").json() == {"name": "line-3 qa", "role": "qa"}
+    other = browser_context.new_page()  # another tab: its own session storage, signs in with the new key
+    try:
+        sign_in(other, server, key)
+        assert "qa" in other.inner_text("[data-testid=me]")
+        assert nav_views(other) == ["history", "parts"]
+    finally:
+        other.close()

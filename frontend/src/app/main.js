@@ -5,6 +5,7 @@ import * as measure from './views/measure.js';
 import * as history from './views/history.js';
 import * as calibration from './views/calibration.js';
 import * as parts from './views/parts.js';
+import * as admin from './views/admin.js';
 
 // Which views each role sees (api-v1 roles): the server enforces, the UI only hides.
 const VIEWS = [
@@ -12,6 +13,7 @@ const VIEWS = [
   { path: 'history', title: 'History & QA', roles: ['operator', 'qa', 'mes', 'admin'], mod: history },
   { path: 'calibration', title: 'Calibration', roles: ['admin'], mod: calibration },
   { path: 'parts', title: 'Parts', roles: ['admin', 'qa'], mod: parts },
+  { path: 'admin', title: 'Keys & audit', roles: ['admin'], mod: admin },
 ];
 
 export const session = { me: null };
