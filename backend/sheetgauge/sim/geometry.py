@@ -81,8 +81,8 @@ class Line:
         d = (self.end - self.start) / max(self.length, 1e-300)
         return np.broadcast_to(d, (len(np.atleast_1d(t)), 2)).copy()
 
-    def n_samples(self, step_mm: float, sagitta_mm: float) -> int:
-        return max(1, int(math.ceil(self.length / step_mm)))
+    def n_samples(self, step_mm: float, sagitta_mm: float, line_step_mm: float | None = None) -> int:
+        return max(1, int(math.ceil(self.length / (line_step_mm or step_mm))))
 
     def split(self, ts: Sequence[float]) -> list["Line"]:
         cuts = [0.0, *sorted(ts), 1.0]
@@ -143,7 +143,7 @@ class Arc:
     def length(self) -> float:
         return abs(self.sweep_rad) * self.radius
 
-    def n_samples(self, step_mm: float, sagitta_mm: float) -> int:
+    def n_samples(self, step_mm: float, sagitta_mm: float, line_step_mm: float | None = None) -> int:
         # chord sagitta s^2 / (8 r) <= sagitta_mm  and chord <= step_mm
         chord = min(step_mm, math.sqrt(8.0 * self.radius * sagitta_mm))
         return max(2, int(math.ceil(self.length / chord)))
@@ -224,12 +224,13 @@ class Contour:
     def length(self) -> float:
         return sum(p.length for p in self.primitives)
 
-    def sample(self, step_mm: float, sagitta_mm: float) -> np.ndarray:
+    def sample(self, step_mm: float, sagitta_mm: float, line_step_mm: float | None = None) -> np.ndarray:
         """Points along the contour (each primitive's end point omitted: it is the next
-        one's start), (N, 2) mm."""
+        one's start), (N, 2) mm: arcs with chords <= ``step_mm`` and sagitta <=
+        ``sagitta_mm``, lines every ``line_step_mm`` (default ``step_mm``)."""
         pts = []
         for p in self.primitives:
-            n = p.n_samples(step_mm, sagitta_mm)
+            n = p.n_samples(step_mm, sagitta_mm, line_step_mm)
             pts.append(p.points(np.arange(n) / n))
         return np.concatenate(pts)
 

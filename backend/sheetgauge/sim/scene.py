@@ -25,20 +25,20 @@ done exactly: the light seen through hole ``h`` is ``h ∩ h_K`` in ground coord
 bounded by the lower edge inside ``h_K`` and the upper edge inside ``h``, joined where
 the two edge circles cross; thin webs between holes (or a hole and the outline) then
 need nothing special. A non-convex outline (notches) can make ``ψ`` overlap itself
-(winding 2) near its concave corners; the excess is removed pixel by pixel, which is
-exact except in the one or two pixels where such an overlap meets the silhouette. The
-top face is ``S`` at height ``T`` (always visible). Everything is projected with the
+(winding 2) near its concave corners; there ``ψ`` is replaced by the outline of its
+non-zero-winding region (Clipper, on a 6e-8 px integer grid), so the dark set is exact
+everywhere. The top face is ``S`` at height ``T`` (always visible). Everything is projected with the
 full camera model and rasterised with exact area coverage (:mod:`.raster`).
 
 Radiance: ``L = L_b (1 − c_dark) + g_wall (c_dark − c_top) + g_top c_top`` with the
 backlight field ``L_b`` (uneven), the wall grey and the top-face grey, where the
 coverages ``c`` already include the PSF and the pixel box (exactly, see
-:func:`.raster.blurred_coverage`); where the winding number is 2 its excess is removed
-with a sampled Gaussian (it lies inside the dark region, away from its edges).
+:func:`.raster.blurred_coverage`).
 
-Sampling: curves are sampled in mm with chord steps ≤ 0.25 px and chord sagitta ≤ 1e-4
+Sampling: arcs are sampled in mm with chord steps ≤ 0.25 px and chord sagitta ≤ 1e-4
 px (so the polygon equals the curve to 1e-4 px); straight lines map to slightly curved
-image lines under distortion, which the 0.25-px step follows to < 1e-6 px.
+image lines under distortion, sampled with the longest step (from 8 px, halving) whose
+chords stay within 1e-4 px of the projected line.
 """
 
 from __future__ import annotations
@@ -46,6 +46,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 
@@ -90,10 +91,11 @@ def mm_per_px_at_nadir(camera: CameraModel, plane: PlanePose) -> float:
     return plane.camera_height_mm / max(camera.fx, camera.fy)
 
 
-def _sample_contour_3d(contour: Contour, nadir: np.ndarray, T: float, step_mm: float, sag_mm: float):
+def _sample_contour_3d(contour: Contour, nadir: np.ndarray, T: float, step_mm: float, sag_mm: float,
+                       line_step_mm: float | None = None):
     """Plane xy and heights of the silhouette curve ψ of one contour (see module doc)."""
     if T <= 0:
-        xy = contour.sample(step_mm, sag_mm)
+        xy = contour.sample(step_mm, sag_mm, line_step_mm)
         return xy, np.zeros(len(xy))
     pieces = contour.facing_pieces(nadir)
     levels = [T if away else 0.0 for _, away in pieces]
@@ -105,24 +107,52 @@ def _sample_contour_3d(contour: Contour, nadir: np.ndarray, T: float, step_mm: f
             k = np.arange(n_gen) / n_gen
             xs.append(np.broadcast_to(prim.start, (n_gen, 2)))
             hs.append(h_prev + (h - h_prev) * k)
-        n = prim.n_samples(step_mm, sag_mm)
+        n = prim.n_samples(step_mm, sag_mm, line_step_mm)
         pts = prim.points(np.arange(n) / n)
         xs.append(pts)
         hs.append(np.full(n, h))
     return np.concatenate(xs), np.concatenate(hs)
 
 
-def _silhouette_curves(part: Part, nadir: np.ndarray, T: float, H: float, step: float, sag: float):
+def _safe_line_step(camera: CameraModel, plane: PlanePose, part: Part, heights: Sequence[float], gsd: float,
+                    tol_px: float = _SAGITTA_PX) -> float:
+    """The longest sampling step for the part's straight edges whose chords stay within
+    ``tol_px`` of the (distortion-curved) image of the line, found by halving from 8 px."""
+    lines = [p for _, _, c in part.contours() for p in c.primitives if isinstance(p, Line)]
+    step = 8.0 * gsd
+    if not lines:
+        return step
+    for _ in range(10):
+        ends, mids = [], []
+        for ln in lines:
+            n = max(1, int(math.ceil(ln.length / step)))
+            t = np.arange(n + 1) / n
+            ends.append(ln.points(t))
+            mids.append(ln.points(0.5 * (t[:-1] + t[1:])))
+        worst = 0.0
+        for h in heights:
+            for e, m in zip(ends, mids):
+                E = project_plane_points(camera, plane, e, h)
+                M = project_plane_points(camera, plane, m, h)
+                worst = max(worst, float(np.max(np.hypot(*(M - 0.5 * (E[1:] + E[:-1])).T))))
+        if worst <= tol_px:
+            return step
+        step *= 0.5
+    return step
+
+
+def _silhouette_curves(part: Part, nadir: np.ndarray, T: float, H: float, step: float, sag: float,
+                       line_step: float | None = None):
     """The closed curves (plane xy, heights) bounding the dark set: the outer contour's
     ψ, then each hole's light boundary (convex holes exactly, others by ψ)."""
-    out = [_sample_contour_3d(part.outer, nadir, T, step, sag)]
+    out = [_sample_contour_3d(part.outer, nadir, T, step, sag, line_step)]
     for hole in part.holes:
         if T > 0 and hasattr(hole, "signed_distance"):
             light = _hole_light_3d(hole, nadir, T, H, step, sag)
             if light is not None:
                 out.append(light)
         else:
-            out.append(_sample_contour_3d(hole.contour(), nadir, T, step, sag))
+            out.append(_sample_contour_3d(hole.contour(), nadir, T, step, sag, line_step))
     return out
 
 
@@ -207,7 +237,7 @@ def _hole_light_3d(hole, nadir: np.ndarray, T: float, H: float, step_mm: float, 
     return xy, hh
 
 
-def _layer(polys: list[np.ndarray], shape: tuple[int, int], sign: float, sigma_px: float, may_overlap: bool,
+def _layer(polys: list[np.ndarray], shape: tuple[int, int], sign: float, sigma_px: float,
            window: tuple[int, int, int, int]) -> np.ndarray:
     """One coverage layer over ``window = (r0, r1, c0, c1)`` of the image."""
     r0, r1, c0, c1 = window
@@ -217,14 +247,6 @@ def _layer(polys: list[np.ndarray], shape: tuple[int, int], sign: float, sigma_p
     if sigma_px >= 0.3:
         cov = blurred_coverage(moved, sub, sigma_px)
         cov *= sign
-        if may_overlap:
-            # where two walls' shadows overlap the winding number is 2: remove the excess
-            exact = polygon_coverage(moved, sub)
-            exact *= sign
-            exact -= 1.0
-            if exact.max() > 1e-9:
-                np.clip(exact, 0.0, None, out=exact)
-                cov -= gaussian_blur(exact.astype(np.float32), sigma_px)
     else:
         cov = polygon_coverage(moved, sub)
         cov *= sign
@@ -233,6 +255,24 @@ def _layer(polys: list[np.ndarray], shape: tuple[int, int], sign: float, sigma_p
             cov = gaussian_blur(cov.astype(np.float32), sigma_px).astype(np.float64)
     np.clip(cov, 0.0, 1.0, out=cov)
     return cov.astype(np.float32)
+
+
+_CLIPPER_SCALE = float(2**24)  # px -> Clipper's integer grid (6e-8 px)
+
+
+def _union_outline(poly_px: np.ndarray, sign: float) -> list[np.ndarray]:
+    """The boundary of the region where a self-overlapping closed curve has non-zero
+    winding (Clipper's SimplifyPolygon, non-zero fill), oriented like ``sign``."""
+    import pyclipper
+
+    pts = np.rint(poly_px * _CLIPPER_SCALE).astype(np.int64)
+    out = pyclipper.SimplifyPolygon(pts.tolist(), pyclipper.PFT_NONZERO)
+    res = []
+    for q in out:
+        a = np.asarray(q, dtype=np.float64) / _CLIPPER_SCALE
+        if len(a) >= 3:
+            res.append(a if sign > 0 else a[::-1].copy())
+    return res
 
 
 @dataclass(frozen=True)
@@ -274,12 +314,13 @@ def part_layers(
     gsd = mm_per_px_at_nadir(camera, plane)
     step, sag = _STEP_PX * gsd, _SAGITTA_PX * gsd
     nadir = plane.nadir_plane_xy()
+    line_step = _safe_line_step(camera, plane, part, (0.0, T) if T > 0 else (0.0,), gsd)
     dark_polys, top_polys = [], []
-    for xy, h in _silhouette_curves(part, nadir, T, H, step, sag):
+    for xy, h in _silhouette_curves(part, nadir, T, H, step, sag, line_step):
         dark_polys.append(project_plane_points(camera, plane, xy, h))
     if T > 0:
         for _, _, contour in part.contours():
-            xt = contour.sample(step, sag)
+            xt = contour.sample(step, sag, line_step)
             top_polys.append(project_plane_points(camera, plane, xt, T))
     # the window: the silhouette's bounding box grown by the kernel's reach
     allp = dark_polys[0]
@@ -295,10 +336,13 @@ def part_layers(
     if r1 <= r0 or c1 <= c0:
         z = np.zeros((0, 0), np.float32)
         return PartLayers(z, z, slice(0, 0), slice(0, 0), (Hs, Ws))
-    # with exact hole light regions, shadows overlap only at a non-convex outer contour
-    dark = _layer(dark_polys, shape, sign, sigma_px, T > 0 and not part.outer.is_convex(), window)
+    if T > 0 and not part.outer.is_convex():
+        # a non-convex outline's psi can overlap itself near concave corners (winding 2):
+        # replace it by the outline of its non-zero region (holes are exact already)
+        dark_polys = _union_outline(dark_polys[0], sign) + dark_polys[1:]
+    dark = _layer(dark_polys, shape, sign, sigma_px, window)
     if T > 0:
-        top = _layer(top_polys, shape, sign, sigma_px, False, window)
+        top = _layer(top_polys, shape, sign, sigma_px, window)
         np.minimum(top, dark, out=top)
     else:
         top = dark
