@@ -148,8 +148,12 @@ def _silhouette_curves(part: Part, nadir: np.ndarray, T: float, H: float, step: 
     out = [_sample_contour_3d(part.outer, nadir, T, step, sag, line_step)]
     for hole in part.holes:
         if T > 0 and hasattr(hole, "signed_distance"):
-            light = _hole_light_3d(hole, nadir, T, H, step, sag)
-            if light is not None:
+            try:
+                light = _hole_light_3d(hole, nadir, T, H, step, sag)
+            except ValueError:  # not a single arc each way: fall back to the hole's psi
+                out.append(_sample_contour_3d(hole.contour(), nadir, T, step, sag, line_step))
+                continue
+            if light is not None:  # None: no light passes, the hole looks solid
                 out.append(light)
         else:
             out.append(_sample_contour_3d(hole.contour(), nadir, T, step, sag, line_step))
@@ -225,11 +229,8 @@ def _hole_light_3d(hole, nadir: np.ndarray, T: float, H: float, step_mm: float, 
         ids = (s0 + np.arange(m)) % n
         return ids, (s0 - 1) % n, (s0 + m) % n
 
-    try:
-        rb, b_before, b_after = run(in_b)
-        rt, t_before, t_after = run(in_t)
-    except ValueError:
-        return None
+    rb, b_before, b_after = run(in_b)
+    rt, t_before, t_after = run(in_t)
     x1 = crossing(b_before, f_bot)  # where the lower-edge run begins
     x2 = crossing(rb[-1], f_bot)  # ... and ends
     xy = np.concatenate([x1[None], P[rb], x2[None], P[rt]])
@@ -541,12 +542,19 @@ def part_truth(
     H = plane.camera_height_mm
     for cid, kind, contour in part.contours():
         xy = contour.sample(0.5 * gsd, 1e-3 * gsd)
+        sil = None
         if kind == "hole" and T > 0 and hasattr(part.hole(cid), "signed_distance"):
-            light = _hole_light_3d(part.hole(cid), nadir, T, H, 0.5 * gsd, 1e-3 * gsd)
-            sil = project_plane_points(camera, plane, *light) if light is not None else np.zeros((0, 2))
-        else:
+            try:
+                light = _hole_light_3d(part.hole(cid), nadir, T, H, 0.5 * gsd, 1e-3 * gsd)
+                sil = project_plane_points(camera, plane, *light) if light is not None else np.zeros((0, 2))
+            except ValueError:
+                sil = None
+        if sil is None:
             xs, hs = _sample_contour_3d(contour, nadir, T, 0.5 * gsd, 1e-3 * gsd)
             sil = project_plane_points(camera, plane, xs, hs)
+            if kind == "outer" and T > 0 and not contour.is_convex():
+                sign = 1.0 if shoelace_area(sil) > 0 else -1.0
+                sil = max(_union_outline(sil, sign), key=lambda q: abs(shoelace_area(q)))
         contours.append(ContourTruth(cid, kind, _thin(proj(xy, T)), _thin(proj(xy, 0.0)), _thin(sil)))
     return PartTruth(
         part=part.to_dict(),
