@@ -194,7 +194,7 @@ async def post_capture(
     serial = clean_text(body.serial_number, "serial_number")
     station = get_station(request)
     # everything that can be refused without touching a device is refused first
-    cal, part = _resolve(session, body.calibration_id, body.part_id)
+    _, part = _resolve(session, body.calibration_id, body.part_id)
     part_t = part_thickness(part.program) if part is not None else None
     session.rollback()  # no transaction open while the devices work
     if body.thickness_mm is not None:
@@ -213,7 +213,11 @@ async def post_capture(
         store = _laser_store(state, station)
         laser_rec = store.active()
         if laser_rec is None and _is_simulated(station):
-            laser_rec = await _run(_sim_factory_laser_calibration, station, store)
+            try:
+                laser_rec = await _run(_sim_factory_laser_calibration, station, store)
+            except ValueError as exc:  # no spot on a gauge, or an unfit calibration
+                raise ApiError(503, "laser_calibration_failed",
+                               f"laser: the simulated station's laser calibration failed: {exc}") from None
         if laser_rec is None:
             raise ApiError(409, "laser_not_calibrated",
                            "the laser has no calibration, so the thickness cannot be measured: calibrate it "
