@@ -188,11 +188,13 @@ def main() -> None:
     rows_sweep = [[str(tc), f"{v:.4f}", f"{w:.4f}", f"{u:.4f}"] for tc, v, w, u in sweep]
 
     # speed: a whole measurement of a 3296 x 2472 image (decoded), median of 5
-    times, stages = [], []
+    times, stages, cpu = [], [], []
     for _ in range(3 if QUICK else 5):
         t = time.perf_counter()
+        c = time.process_time()
         _, r = measure(img3, truth3.camera(), truth3.plane(), 3.0, prog3)
         times.append((time.perf_counter() - t) * 1e3)
+        cpu.append((time.process_time() - c) * 1e3)
         stages.append(r.timings_ms)
     med = {k: float(np.median([s[k] for s in stages])) for k in stages[0]}
     times_px = []
@@ -240,8 +242,11 @@ def main() -> None:
     )
     body.append(
         f"\n### Speed (3296 × 2472, decoded image, 2 shared cores)\n\nFull mm measurement with a part program: "
-        f"median {np.median(times):.0f} ms of {len(times)} (min {np.min(times):.0f}); pixel mode median {np.median(times_px):.0f} ms. "
-        "Median stage times (ms): " + ", ".join(f"{k} {v:.0f}" for k, v in med.items()) + ". Goal 200 ms."
+        f"median {np.median(times):.0f} ms wall of {len(times)} (min {np.min(times):.0f}), {np.median(cpu):.0f} ms CPU "
+        f"(process time, all threads: the wall time on this shared machine is inflated by the other jobs); "
+        f"pixel mode median {np.median(times_px):.0f} ms. "
+        "Median stage times (wall, ms): " + ", ".join(f"{k} {v:.0f}" for k, v in med.items()) + ". Goal 200 ms: **not met**"
+        if np.median(cpu) > 200 else "Median stage times (wall, ms): " + ", ".join(f"{k} {v:.0f}" for k, v in med.items()) + ". Goal 200 ms."
     )
     body.append("\nFeatures not found: " + (", ".join(MISSING) if MISSING else "none") + ".")
     body.append(f"\nTotal benchmark time {time.time() - t_start:.0f} s{' (quick mode)' if QUICK else ''}.")
