@@ -69,10 +69,34 @@ class SimScene:
         for k in ("image_size", "offset_mm", "dist_coeffs", "laser_aim_mm"):
             if d.get(k) is not None:
                 d[k] = tuple(d[k])
-        scene = cls(**d)
-        scene.station_model()  # validate now, not at the first grab
-        scene.sim_part()
+        try:
+            scene = cls(**d)
+            scene.check()
+            scene.station_model()  # validate now, not at the first grab
+            scene.sim_part()
+        except (KeyError, TypeError, AttributeError, IndexError) as exc:
+            raise ValueError(f"invalid simulated scene: {type(exc).__name__}: {exc}") from None
         return scene
+
+    def check(self) -> None:
+        """Bounds that keep a frame renderable in memory and time."""
+        w, h = (int(v) for v in self.image_size)
+        if not (16 <= w <= 8192 and 16 <= h <= 8192):
+            raise ValueError(f"image_size must be 16..8192 px per side, got {list(self.image_size)}")
+        if not 0.01 <= float(self.mm_per_px) <= 10:
+            raise ValueError(f"mm_per_px must be in [0.01, 10], got {self.mm_per_px}")
+        if not 0 <= float(self.thickness_mm) <= 200:
+            raise ValueError(f"thickness_mm must be in [0, 200], got {self.thickness_mm}")
+        if self.bits is not None and self.bits not in (8, 12, 16):
+            raise ValueError(f"bits must be 8, 12 or 16, got {self.bits}")
+        for name in ("blur_sigma_px", "read_noise_dn", "full_well_e"):
+            v = getattr(self, name)
+            if v is not None and not 0 <= float(v) <= (1e7 if name == "full_well_e" else 100):
+                raise ValueError(f"{name} out of range: {v}")
+        if not 5 <= float(self.laser_elevation_deg) <= 90:
+            raise ValueError(f"laser_elevation_deg must be in [5, 90], got {self.laser_elevation_deg}")
+        if len(self.offset_mm) != 2 or any(abs(float(v)) > 5000 for v in self.offset_mm):
+            raise ValueError(f"offset_mm must be [x, y] within 5 m, got {list(self.offset_mm)}")
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -375,8 +375,8 @@ def put_sim_scene(request: Request, session: DbSession, principal: Admin,
 
     try:
         scene = SimScene.from_dict({**cam.scene.to_dict(), **body})
-    except (ValueError, TypeError, KeyError) as exc:
-        raise ApiError(422, "invalid_scene", f"invalid simulated scene: {exc}") from None
+    except Exception as exc:  # building a scene is pure parsing: anything wrong is the input's fault
+        raise ApiError(422, "invalid_scene", f"invalid simulated scene: {type(exc).__name__}: {exc}") from None
     cam.set_scene(scene)
     for sim in station.simulators:  # the simulated displacement sensor sees the same part
         if hasattr(sim, "height_mm"):
