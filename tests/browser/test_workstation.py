@@ -171,6 +171,17 @@ def test_operator_measures_simulated_part(page, server, sim_images, shots, activ
     shown = float(page.inner_text(f"[data-testid=dim-row][data-name='{hole['name']}'] [data-testid=dim-value]"))
     assert abs(shown - 12.0) < 0.05, shown
     assert page.inner_text("[data-testid=meta] dd[data-key=by]") == "operator-ui"
+    # fitted features come in plane mm; the page places them on the image through the
+    # mm -> px map it rebuilds from the contours' point pairs: check it against the
+    # server's own centre_px of every circle and arc
+    errs = page.evaluate(
+        """async (rec) => { const m = await import('/app/overlay.js'); const mp = m.makeMapper(rec);
+        return [...rec.features.circles, ...(rec.features.arcs || [])].map((c) => {
+          const q = mp.map(c.center); return Math.hypot(q[0] - c.center_px[0], q[1] - c.center_px[1]); }); }""",
+        rec,
+    )
+    print("mm->px placement error of circle/arc centres (px):", [round(e, 4) for e in errs])
+    assert errs and max(errs) < 0.02, errs
     assert painted_overlay_pixels(page) > 500
     shots(page, "operator-result")
 
