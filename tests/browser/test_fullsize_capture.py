@@ -17,6 +17,8 @@ def test_capture_full_size_and_zoom_to_edge_points(page, server, shots):
     sign_in(page, server, key)
     page.wait_for_selector("[data-testid=calibration-select] option[value=none]", state="attached")
     page.select_option("[data-testid=calibration-select]", "none")  # the station's own camera, in pixels
+    page.wait_for_selector("[data-testid=devices] [data-device=camera]")
+    assert "connected" in page.inner_text("[data-testid=devices] [data-device=camera]")
     page.click("[data-testid=capture]")
     wait_result(page, timeout=180_000)
     mid = page.url.split("#/measure/")[1]

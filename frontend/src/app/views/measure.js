@@ -25,6 +25,7 @@ export async function render(root, segs, params, session) {
   const go = h('button.primary.big', { type: 'submit', 'data-testid': 'measure' }, 'Measure');
   const cap = h('button.big', { type: 'button', 'data-testid': 'capture' }, 'Capture from station');
   const msg = h('div.msg');
+  const devs = h('div.devices', { 'data-testid': 'devices' });
   const prog = progressBlock();
   prog.el.hidden = true;
   const out = h('div.result', { 'data-testid': 'result' });
@@ -36,7 +37,7 @@ export async function render(root, segs, params, session) {
     field('Calibration', calSel),
     h('details', h('summary', 'More: serial, station, thickness, laser image'),
       field('Serial number', serial), field('Station', station), field('Thickness (mm)', thick), field('Laser spot image', laser)),
-    h('div.row', go, cap), prog.el, msg);
+    h('div.row', go, cap), devs, prog.el, msg);
   clear(root, h('div.measure-layout', form, out));
 
   options(session).then(({ parts, cals, errors }) => {
@@ -51,6 +52,19 @@ export async function render(root, segs, params, session) {
     if (want) partSel.value = want;
     if (errors.length) msg.append(errorBox(errors[0], 'Could not load the lists of parts and calibrations'));
   });
+
+  async function loadDevices() {
+    try {
+      const d = await api('/devices?probe=false');
+      const st = d.station || {};
+      clear(devs, h('div.muted', `Station ${st.name || '?'}${st.busy ? ' (busy)' : ''} · thickness from ${st.thickness_source || '?'}`),
+        (d.devices || []).map((x) => h(`div.dev.dev-${x.last_error ? 'bad' : x.state === 'connected' ? 'ok' : 'off'}`, { 'data-device': x.name },
+          h('b', x.name), ` ${x.backend || ''}: ${x.state || '?'}`, x.last_error ? h('div.dev-err', typeof x.last_error === 'string' ? x.last_error : (x.last_error.message || JSON.stringify(x.last_error))) : null)));
+    } catch (err) {
+      clear(devs, h('div.muted', `Station devices: ${err.message}`));
+    }
+  }
+  loadDevices();
 
   const show = async (rec) => {
     if (current) current.destroy();
@@ -110,7 +124,7 @@ export async function render(root, segs, params, session) {
       await follow(rec, t0);
     } catch (err) {
       if (err.name !== 'AbortError') { prog.el.hidden = true; msg.append(errorBox(err, 'Capture failed')); }
-    } finally { go.disabled = false; cap.disabled = false; }
+    } finally { go.disabled = false; cap.disabled = false; loadDevices(); }
   });
 
   if (segs[0]) {
