@@ -6,6 +6,7 @@ from __future__ import annotations
 import glob
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -60,20 +61,21 @@ def _start_postgres() -> tuple[PostgresServer | None, str]:
     root = Path(tempfile.mkdtemp(prefix="sg-pg-"))
     data, sock = root / "data", root / "sock"
     sock.mkdir()
-    prefix: list[str] = []
-    if os.geteuid() == 0:  # initdb refuses to run as root: run the server as 'postgres'
-        if shutil.which("runuser") is None:
-            return None, "running as root without runuser: cannot start PostgreSQL as the postgres user"
+    as_user: dict = {}
+    if os.geteuid() == 0:  # initdb refuses to run as root: run it and the server as 'postgres'
         try:
-            shutil.chown(root, "postgres")
-            shutil.chown(sock, "postgres")
+            shutil.chown(root, "postgres", "postgres")
+            shutil.chown(sock, "postgres", "postgres")
         except (LookupError, PermissionError) as exc:
             return None, f"cannot hand a data folder to the postgres user: {exc}"
-        prefix = ["runuser", "-u", "postgres", "--"]
+        # the same as `runuser -u postgres --`, but the server stays our direct child
+        as_user = {"user": "postgres", "group": "postgres", "extra_groups": []}
     init = subprocess.run(
-        [*prefix, str(bindir / "initdb"), "-D", str(data), "-A", "trust", "-U", "postgres", "-E", "UTF8", "--no-sync"],
+        [str(bindir / "initdb"), "-D", str(data), "-A", "trust", "-U", "postgres", "-E", "UTF8", "--no-sync"],
         capture_output=True,
         text=True,
+        cwd=str(root),
+        **as_user,
     )
     if init.returncode != 0:
         return None, f"initdb failed: {init.stderr.strip()[-500:]}"
@@ -81,12 +83,14 @@ def _start_postgres() -> tuple[PostgresServer | None, str]:
     log = open(root / "server.log", "w")
     proc = subprocess.Popen(
         [
-            *prefix, str(bindir / "postgres"), "-D", str(data), "-p", str(port), "-k", str(sock),
+            str(bindir / "postgres"), "-D", str(data), "-p", str(port), "-k", str(sock),
             "-c", "listen_addresses=127.0.0.1", "-c", "fsync=off", "-c", "synchronous_commit=off",
             "-c", "full_page_writes=off", "-c", "max_connections=200",
         ],
         stdout=log,
         stderr=subprocess.STDOUT,
+        cwd=str(root),
+        **as_user,
     )
     import psycopg
 
@@ -111,7 +115,7 @@ def pg_server():
     if server is None:
         pytest.skip(f"PostgreSQL not available: {reason}")
     yield server
-    server.proc.terminate()
+    server.proc.send_signal(signal.SIGINT)  # "fast" shutdown: does not wait for clients
     try:
         server.proc.wait(15)
     except subprocess.TimeoutExpired:

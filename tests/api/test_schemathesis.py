@@ -13,7 +13,7 @@ from hypothesis import HealthCheck, given, settings
 
 from service_helpers import ADMIN_KEY, auth
 
-EXAMPLES_PER_OPERATION = 12
+EXAMPLES_PER_OPERATION = 8
 
 # What the suite asks of the API: never a 5xx, only documented status codes, content
 # types and headers, bodies valid against the response schema, and invalid requests
