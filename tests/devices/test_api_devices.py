@@ -210,3 +210,24 @@ def test_part_not_under_the_laser_is_a_clear_422_and_stores_nothing(client):
     assert r.status_code == 422 and r.json()["error"]["code"] == "laser_spot_not_found"
     assert "bare backlight" in r.json()["error"]["message"]
     assert client.get("/api/v1/measurements").json()["items"] == []
+
+
+def test_displacement_sensor_as_the_thickness_source(tmp_path):
+    settings = Settings(data_dir=tmp_path, admin_key=ADMIN, workers=0, sync_wait_s=0.0, sim_scene=json.dumps(SCENE),
+                        thickness_source="displacement", displacement_backend="sim",
+                        displacement_reference_mm=60.0)
+    app = create_app(settings)
+    with TestClient(app) as c:
+        c.headers["Authorization"] = f"Bearer {ADMIN}"
+        names = [d["name"] for d in c.get("/api/v1/devices").json()["devices"]]
+        assert names == ["camera", "laser", "displacement"]
+        r = c.post("/api/v1/captures", json={"calibration_id": "none"})
+        assert r.status_code in (201, 202), r.text
+        cap = r.json()["capture"]
+        assert cap["thickness_source"] == "displacement" and cap["spot_sha256"] is None
+        assert abs(cap["thickness_mm"] - 2.0) < 0.01 and abs(cap["displacement_distance_mm"] - 58.0) < 0.01
+        assert r.json()["thickness_source"] == "laser"  # api-v1's name for a measured thickness
+        c.put("/api/v1/devices/sim/faults", json={"device": "displacement", "fault": "no_answer"})
+        r = c.post("/api/v1/captures", json={"calibration_id": "none"})
+        assert r.status_code == 504 and r.json()["error"]["code"] == "displacement_no_answer"
+        close_station(app)
