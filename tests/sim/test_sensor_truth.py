@@ -89,3 +89,26 @@ def test_full_size_station_image_renders_with_truth():
     assert 0.2 < float((img < 100).mean()) < 0.35
     assert 0.29 < truth.mm_per_px < 0.31 and 1500 < truth.camera_height_mm < 1600
     assert {"L1", "L2", "L3", "L4", "L5"} <= set(truth.dimensions)
+
+
+def test_default_station_geometry_is_paper_000s():
+    st = SimStation.default()
+    assert st.camera.image_size == (3296, 2472)
+    assert abs(st.camera.fx * 0.0055 - 28.0) < 1e-9  # 28 mm lens, 5.5 um pixels
+    corners = np.array([[0.0, 0.0], [3295.0, 2471.0]])
+    from sheetgauge.core.camera import backproject_to_plane
+
+    xy = backproject_to_plane(st.camera, st.plane, corners, 0.0)
+    w, h = np.abs(xy[1] - xy[0])
+    assert 950 < w < 1050 and 710 < h < 790  # about 1 x 0.75 m
+    assert 1300 < st.plane.camera_height_mm < 1600
+    assert st.camera.dist_coeffs[0] != 0  # mild distortion
+
+
+def test_12_bit_part_render_uses_the_12_bit_range():
+    st = SimStation.small(sensor=Sensor(bits=12, blur_sigma_px=0.8))
+    img, truth = st.render_part(small_part(1.0), seed=0)
+    assert img.dtype == np.uint16 and img.max() <= 4095
+    # bright backlight near 0.9 of full scale at the centre, dark top face near 0.08
+    assert 0.8 * 4095 < img.max() < 0.95 * 4095 and img.min() < 0.1 * 4095
+    assert truth.sensor["bits"] == 12
