@@ -39,6 +39,7 @@ from .thickness import to_plane
 from .upper_edge import (
     METHODS,
     contour_frame,
+    crescent_scale,
     curvature_correction,
     distance_mean_offset,
     fit_edge_profiles,
@@ -284,35 +285,19 @@ def _find_contours(g: np.ndarray, level: float, opt: MeasureOptions):
     return out
 
 
-def _check_thickness(g, Q, m, t, delta, pf, T, n_max: int = 150):
+def _check_thickness(g, Q, m, t, delta, pf, T, dark, bright, n_max: int = 150):
     """Is the thickness consistent with the wall crescents in the image?
 
-    On the widest crescents (Δ > 1.5 σ), the double-step model is refitted
-    with the crescent widths scaled by k (wall grey re-estimated each time); the k of
-    least squared residual, times T, estimates the thickness seen.  None when no
-    crescent is wide enough to tell.
+    On the widest crescents (Δ > 1.5 σ) the double-step model is refitted with the
+    widths scaled by k and the wall grey free (``core.upper_edge.crescent_scale``);
+    k T estimates the thickness seen.  None when no crescent is wide enough to tell.
     """
     sigma = float(np.median(pf.sigma))
     sel = np.flatnonzero(pf.ok & (delta > 1.5 * sigma))
     if len(sel) < 30:
         return None
     sel = sel[np.argsort(-delta[sel])[:n_max]]
-    ks = np.array([0.5, 0.7, 0.85, 1.0, 1.2, 1.5, 2.0])
-    sse = []
-    for k in ks:
-        f = fit_edge_profiles(g, Q[sel], m[sel], t[sel], k * delta[sel], sigma_px=sigma, wall_sample=n_max, wall_search=(5, 4))
-        sse.append(float(np.sum(f.rms[f.ok] ** 2)) / max(int(f.ok.sum()), 1))
-    sse = np.array(sse)
-    i = int(np.argmin(sse))
-    k = ks[i]
-    if 0 < i < len(ks) - 1:  # parabola through the neighbours
-        x0, x1, x2 = ks[i - 1 : i + 2]
-        y0, y1, y2 = sse[i - 1 : i + 2]
-        den = (x0 - x1) * (x0 - x2) * (x1 - x2)
-        A = (x2 * (y1 - y0) + x1 * (y0 - y2) + x0 * (y2 - y1)) / den
-        B = (x2 * x2 * (y0 - y1) + x1 * x1 * (y2 - y0) + x0 * x0 * (y1 - y2)) / den
-        if A > 0:
-            k = float(np.clip(-B / (2 * A), x0, x2))
+    k, _ = crescent_scale(g, Q[sel], m[sel], t[sel], delta[sel], sigma, dark, bright)
     est = k * T
     return {
         "estimated_mm": round(float(est), 3),
@@ -451,14 +436,14 @@ def measure_part(
             vis2 = d2 > 0.05
             # refit where the wall is (or was thought) visible or its width changed;
             # points hidden in both passes keep their single-step fit
-            redo = vis2 | visible | (np.abs(d2 - delta) > 0.02)
+            redo = vis2 | visible | (np.abs(np.maximum(d2, 0) - np.maximum(delta, 0)) > 0.02)
             delta, visible = d2, vis2
             if redo.any():
                 pf2 = fit_edge_profiles(g, Q[redo], mvec[redo], tvec[redo], np.where(visible[redo], delta[redo], 0.0),
                                         sigma_px=float(np.median(pf.sigma)))
                 pf = _merge_profiles(pf, pf2, redo)
         if mm_mode and T_geo > 0 and opt.check_thickness:
-            thickness_check = _check_thickness(g, Q, mvec, tvec, delta, pf, T_geo)
+            thickness_check = _check_thickness(g, Q, mvec, tvec, delta, pf, T_geo, dark, bright)
             if thickness_check is not None and not thickness_check["consistent"]:
                 warnings.append(
                     f"the walls seen in the image fit a thickness of about {thickness_check['estimated_mm']:.1f} mm, "

@@ -46,6 +46,7 @@ __all__ = [
     "contour_frame",
     "predict_wall_offset",
     "wall_offsets_from_contour",
+    "crescent_scale",
     "fit_edge_profiles",
     "distance_mean_offset",
     "curvature_correction",
@@ -379,6 +380,83 @@ def _solve(y, s, w, delta, two, sigma, G, *, search, iters, sigma_free):
     return s0, sg, D, Gf, B, rms
 
 
+def _stacked_sse(sub, G_values, search, iters=3):
+    """Summed squared residual of the double-step fits of ``sub`` for each wall grey in
+    ``G_values`` (all values solved in one batch of stacked rows)."""
+    ys, ss, ws, dl, tw, sg = sub
+    n, k = len(ys), len(G_values)
+    rr = _solve(np.tile(ys, (k, 1)), np.tile(ss, (k, 1)), np.tile(ws, (k, 1)), np.tile(dl, k), np.tile(tw, k),
+                np.tile(sg, k), np.repeat(np.asarray(G_values, dtype=np.float64), n), search=search, iters=iters,
+                sigma_free=False)
+    return (rr[5].astype(np.float64) ** 2).reshape(k, n).sum(axis=1)
+
+
+def _vertex(x: np.ndarray, e: np.ndarray) -> float:
+    """Minimum of a sampled curve: the vertex of a parabola through the best sample and
+    its neighbours (the best sample at an end of the range)."""
+    i = int(np.argmin(e))
+    if i == 0 or i == len(x) - 1:
+        return float(x[i])
+    c = np.polyfit(x[i - 1 : i + 2], e[i - 1 : i + 2], 2)
+    if c[0] <= 0:
+        return float(x[i])
+    return float(np.clip(-c[1] / (2 * c[0]), x[i - 1], x[i + 1]))
+
+
+def _vertex_value(x: np.ndarray, e: np.ndarray) -> float:
+    """The minimum value of a sampled curve (parabola through the best three)."""
+    i = int(np.argmin(e))
+    if i == 0 or i == len(x) - 1:
+        return float(e[i])
+    c = np.polyfit(x[i - 1 : i + 2], e[i - 1 : i + 2], 2)
+    if c[0] <= 0:
+        return float(e[i])
+    xv = np.clip(-c[1] / (2 * c[0]), x[i - 1], x[i + 1])
+    return float(np.polyval(c, xv))
+
+
+def crescent_scale(
+    image: np.ndarray,
+    points_px: np.ndarray,
+    m_px: np.ndarray,
+    t_px: np.ndarray,
+    delta_px: np.ndarray,
+    sigma_px: float,
+    dark: float,
+    bright: float,
+    *,
+    ks=(0.5, 0.7, 0.85, 1.0, 1.2, 1.5, 2.0),
+    fs=tuple(np.linspace(0.05, 0.75, 8)),
+    half_len: float = 3.2,
+    step: float = 0.7,
+    lateral=(-0.5, 0.5),
+    search: float = 1.6,
+) -> tuple[float, np.ndarray]:
+    """The factor k by which the crescents in the image are wider than ``delta_px``
+    (so the thickness seen is about k T): the double-step model is fitted with widths
+    ``k Δ`` and wall grey ``dark + f (bright - dark)`` for every (k, f) at once, the
+    residual minimised over f for each k, then over k.  Returns (k, residual per k)."""
+    q = np.asarray(points_px, dtype=np.float64)
+    m = np.asarray(m_px, dtype=np.float64)
+    t = np.asarray(t_px, dtype=np.float64)
+    d = np.asarray(delta_px, dtype=np.float64)
+    n = len(q)
+    ks = np.asarray(ks, dtype=np.float64)
+    fs = np.asarray(fs, dtype=np.float64)
+    kmax = float(ks.max())
+    y, s, w, _ = _gather(np.asarray(image), q, m, t, -search - kmax * d - half_len, search + half_len + kmax * d, step, lateral)
+    y, s, w = y.astype(np.float32), s.astype(np.float32), w.astype(np.float32)
+    nk, nf = len(ks), len(fs)
+    reps = nk * nf
+    D = np.repeat(np.repeat(ks, nf), n) * np.tile(d, reps)
+    G = np.repeat(np.tile(dark + fs * (bright - dark), nk), n)
+    rr = _solve(np.tile(y, (reps, 1)), np.tile(s, (reps, 1)), np.tile(w, (reps, 1)), D, np.ones(reps * n, bool),
+                np.full(reps * n, float(sigma_px)), G, search=search, iters=3, sigma_free=False)
+    sse = (rr[5].astype(np.float64) ** 2).reshape(nk, nf, n).sum(axis=2)
+    prof = np.array([_vertex_value(fs, row) for row in sse])  # best over the wall grey, per k
+    return _vertex(ks, prof), prof
+
+
 def fit_edge_profiles(
     image: np.ndarray,
     points_px: np.ndarray,
@@ -393,8 +471,8 @@ def fit_edge_profiles(
     lateral=(-0.5, 0.5),
     search: float = 1.6,
     iters: int = 4,
-    wall_sample: int = 400,
-    wall_search: tuple[int, int] = (7, 6),
+    wall_sample: int = 300,
+    wall_search: tuple[int, int] = (8, 5),
 ) -> ProfileFit:
     """Fit the single- or double-step edge model across the edge at every point.
 
@@ -462,29 +540,15 @@ def fit_edge_profiles(
             dk = float(np.median(D[one])) if one.any() else float(np.percentile(y[idx], 5))
             br = float(np.median(B[one])) if one.any() else float(np.percentile(y[idx], 95))
 
-            def sse(f):
-                Gv = np.full(len(idx), dk + f * (br - dk))
-                rr = _solve(*sub, Gv, search=search, iters=3, sigma_free=False)
-                return float((rr[5] ** 2).sum())
-
+            # pooled least squares over G: the summed residual of all the subsample's
+            # fits, evaluated for many G at once (stacked rows), on a coarse grid and
+            # then a fine one around its minimum (quadratic fits)
             fs = np.linspace(0.0, 1.0, wall_search[0])
-            es = np.array([sse(f) for f in fs])
-            i = int(np.argmin(es))
-            # refine around the best grid value by golden-section search
-            a_, b_ = fs[max(i - 1, 0)], fs[min(i + 1, len(fs) - 1)]
-            gr = (np.sqrt(5) - 1) / 2
-            c_, d_ = b_ - gr * (b_ - a_), a_ + gr * (b_ - a_)
-            ec, ed = sse(c_), sse(d_)
-            for _ in range(wall_search[1]):
-                if ec < ed:
-                    b_, d_, ed = d_, c_, ec
-                    c_ = b_ - gr * (b_ - a_)
-                    ec = sse(c_)
-                else:
-                    a_, c_, ec = c_, d_, ed
-                    d_ = a_ + gr * (b_ - a_)
-                    ed = sse(d_)
-            wall_grey = dk + 0.5 * (a_ + b_) * (br - dk)
+            e1 = _stacked_sse(sub, dk + fs * (br - dk), search)
+            f1 = _vertex(fs, e1)
+            fs2 = f1 + np.linspace(-1.0, 1.0, wall_search[1]) * (fs[1] - fs[0]) * 0.5
+            e2 = _stacked_sse(sub, dk + fs2 * (br - dk), search)
+            wall_grey = dk + _vertex(fs2, e2) * (br - dk)
         Gv = np.full(int(two.sum()), float(wall_grey))
         r = _solve(y[two], s[two], wgt[two], delta[two], two[two], sigma[two], Gv,
                    search=search, iters=iters, sigma_free=False)
