@@ -6,9 +6,18 @@ Main entry points::
     from sheetgauge.sim import SimStation, paper_part, small_part
     img, truth = SimStation.default().render_part(paper_part(3.0), seed=0)
 
-See the module docstrings for the maths: ``raster`` (exact area coverage), ``scene``
-(thick-part silhouettes), ``sensor`` (PSF, noise, quantisation), ``laser``, ``targets``
-(circle grids, ring-coded boards), ``synthetic`` (straight edges and discs).
+Conventions: lengths in mm on the measurement plane (the plane frame of
+:class:`~sheetgauge.core.camera.PlanePose`), heights above the plane toward the camera,
+pixels with the origin at the centre of the top-left pixel. Every image is the scene
+convolved exactly with the Gaussian PSF and the pixel box (no staircases, no sampled-
+kernel bias), then shot/read noise and 8/12/16-bit quantisation; every render returns a
+frozen truth record (``to_dict()`` is JSON; :func:`save` writes PNG + JSON).
+
+See the module docstrings for the maths: ``raster`` (exact area coverage and its exact
+PSF convolution), ``scene`` (thick-part silhouettes: lower edge, upper edge, wall),
+``sensor`` (backlight, noise, quantisation), ``laser``, ``targets`` (circle grids,
+ring-coded boards), ``synthetic`` (straight edges and discs), ``station`` (the default
+3296 × 2472 station). ``python -m sheetgauge.sim --help`` renders images from the shell.
 """
 
 from .geometry import PAPER000_TABLE1, Arc, CircleHole, Contour, Dimension, Line, Part, SlotHole, paper_part, rounded_polygon, small_part
