@@ -7,7 +7,7 @@ from __future__ import annotations
 import pytest
 
 from .conftest import sign_in
-from .test_workstation import painted_overlay_pixels, wait_result
+from .test_workstation import painted_overlay_pixels, wait_result, wait_settled
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -66,6 +66,6 @@ def test_capture_full_size_and_zoom_to_edge_points(page, server, shots):
     page.mouse.down()
     page.mouse.move(box["x"] + box["width"] / 2 - 200, box["y"] + box["height"] / 2 - 100, steps=15)
     page.mouse.up()
-    page.wait_for_timeout(800)
+    wait_settled(page)
     assert page.evaluate("sgViewer.drawStats.count") - before > 10  # redrawn through the animation
     assert painted_overlay_pixels(page) > 1000

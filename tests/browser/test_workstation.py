@@ -42,6 +42,16 @@ def wait_result(page, timeout=120_000):
     page.wait_for_function("window.sgViewer && window.sgViewer.imageSize !== null", timeout=30_000)
 
 
+def wait_settled(page, timeout=15_000):
+    """Wait until the viewer's spring animation has reached its target zoom and centre."""
+    page.wait_for_function(
+        """() => { const v = sgViewer.viewer.viewport; const a = v.getCenter(true), b = v.getCenter(false);
+        return Math.abs(v.getZoom(true) / v.getZoom(false) - 1) < 1e-4 && Math.hypot(a.x - b.x, a.y - b.y) < 1e-5; }""",
+        timeout=timeout,
+    )
+    page.wait_for_timeout(100)  # one more frame for the overlay
+
+
 def painted_overlay_pixels(page) -> int:
     return page.evaluate(
         """() => { const c = document.querySelector('canvas.overlay');
@@ -206,7 +216,7 @@ def test_thick_part_shows_lower_edges_in_another_colour(page, server, sim_images
     # zoom to the round hole: both edges, the wall between them
     hole = next(d for d in rec["dimensions"] if d.get("kind") == "diameter")
     page.click(f"[data-testid=dim-row][data-name='{hole['name']}']")
-    page.wait_for_timeout(1500)
+    wait_settled(page)
     shots(page, "operator-thick-part-lower-edges")
     # the lower-edge layer can be hidden and shown again
     page.uncheck("[data-testid=layers] input[data-layer=lower]")
@@ -237,7 +247,7 @@ def test_zoom_pan_find_and_hover(page, server, px_measurement, shots):
     sign_in(page, server)
     page.goto(f"{server.url}/#/measure/{rec['id']}")
     wait_result(page)
-    page.wait_for_timeout(600)
+    wait_settled(page)
     vp = "sgViewer.viewer.viewport"
     z0 = page.evaluate(f"{vp}.getZoom(true)")
     box = page.locator("[data-testid=viewer]").bounding_box()
@@ -247,14 +257,14 @@ def test_zoom_pan_find_and_hover(page, server, px_measurement, shots):
         page.mouse.wheel(0, -240)
         page.wait_for_timeout(60)
     page.wait_for_function(f"{vp}.getZoom(true) > {2 * z0}")
-    page.wait_for_timeout(700)
+    wait_settled(page)
     z1 = page.evaluate(f"{vp}.getZoom(true)")
     c0 = page.evaluate(f"(() => {{ const c = {vp}.getCenter(true); return [c.x, c.y]; }})()")
     page.mouse.move(cx, cy)
     page.mouse.down()
     page.mouse.move(cx + 160, cy + 90, steps=12)
     page.mouse.up()
-    page.wait_for_timeout(900)
+    wait_settled(page)
     c1 = page.evaluate(f"(() => {{ const c = {vp}.getCenter(true); return [c.x, c.y]; }})()")
     # dragging the image right and down moves the view's centre left and up
     assert c1[0] < c0[0] and c1[1] < c0[1], (c0, c1)
@@ -266,7 +276,7 @@ def test_zoom_pan_find_and_hover(page, server, px_measurement, shots):
     hole = next(d for d in rec["dimensions"] if d.get("kind") == "diameter")
     circle = next(c for c in rec["features"]["circles"] if c["id"] == hole["features"][0])
     page.click(f"[data-testid=dim-row][data-name='{hole['name']}']")
-    page.wait_for_timeout(1500)
+    wait_settled(page)
     center_img = page.evaluate(
         f"(() => {{ const p = {vp}.viewportToImageCoordinates({vp}.getCenter(true)); return [p.x - 0.5, p.y - 0.5]; }})()"
     )
@@ -306,9 +316,10 @@ def test_history_filters_paging_and_csv_export(page, server, history_set, shots)
     page.wait_for_selector("[data-testid=history-row]")
     page.fill("[data-testid=f-serial]", "SN-H-A")
     page.click("[data-testid=apply-filters]")
-    page.wait_for_function("location.hash.includes('serial_number=SN-H-A')")
-    page.wait_for_selector("[data-testid=history-row]")
-    page.wait_for_timeout(300)
+    page.wait_for_function(
+        """() => { const rs = [...document.querySelectorAll('[data-testid=history-row]')];
+        return rs.length > 0 && rs.every((r) => r.children[3].textContent === 'SN-H-A'); }"""
+    )
     ids = page.eval_on_selector_all("[data-testid=history-row]", "rs => rs.map(r => r.dataset.id)")
     with server.client() as c:
         api_ids = [m["id"] for m in c.get("/measurements", params={"serial_number": "SN-H-A"}).json()["items"]]
