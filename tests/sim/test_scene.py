@@ -262,3 +262,16 @@ def test_part_rejects_holes_outside_or_overlapping_and_contains_is_exact():
     p = small_part()
     pts = np.random.default_rng(2).uniform([-32, -22], [32, 22], (5000, 2))
     assert np.array_equal(p.contains(pts), _inside_small_part(pts))
+
+
+def test_part_dict_round_trip_keeps_geometry_names_and_dimensions():
+    import json
+
+    from sheetgauge.sim import paper_part
+
+    p = paper_part(3.0).placed((5.0, -2.0), 12.0)
+    q = Part.from_dict(json.loads(json.dumps(p.to_dict())))
+    assert q.dimension_values() == pytest.approx(p.dimension_values(), abs=1e-9)
+    assert q.lines == p.lines and [h.name for h in q.holes] == [h.name for h in p.holes]
+    pts = np.random.default_rng(1).uniform(-260, 260, (4000, 2))
+    assert np.array_equal(q.contains(pts), p.contains(pts))
