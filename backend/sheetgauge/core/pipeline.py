@@ -87,6 +87,7 @@ class MeasureOptions:
     edge_refiner: str = "erf"
     exact_wall: bool = True
     check_thickness: bool = True
+    dense_contour_points: int = 3000
     uncertainty: UncertaintyModel | None = None
     calibration_record: dict | None = None
 
@@ -398,11 +399,17 @@ def measure_part(
     # 2. contours
     t0 = time.perf_counter()
     raw_contours = _find_contours(g, level, opt)
+    frames = [contour_frame(P, g) for _, P in raw_contours]
+    # very long contours: every second boundary pixel (the normals and curvature come
+    # from the full contour; the fits still average over thousands of points, and the
+    # cost of the edge model halves)
+    keep = [slice(None, None, 2) if len(P) > opt.dense_contour_points else slice(None) for _, P in raw_contours]
+    raw_contours = [(k, P[sl]) for (k, P), sl in zip(raw_contours, keep)]
+    frames = [tuple(a[sl] for a in f) for f, sl in zip(frames, keep)]
     kinds = [k for k, _ in raw_contours]
     Ps = [P for _, P in raw_contours]
     lab = np.concatenate([np.full(len(P), i) for i, P in enumerate(Ps)])
     Q = np.concatenate(Ps)
-    frames = [contour_frame(P, g) for P in Ps]
     tvec = np.concatenate([f[0] for f in frames])
     mvec = np.concatenate([f[1] for f in frames])
     kap = np.concatenate([f[2] for f in frames])
