@@ -35,7 +35,7 @@ phase). The exact value follows from Green's theorem with the separable kernel
 
 (``S`` is the blurred, box-integrated unit step). The boundary integral is taken by
 3-point Gauss–Legendre quadrature on pieces ≤ 0.5 px (the integrand is smooth on the
-scale σ: the result matches a 24×24 Gauss product rule to 1e-8 for σ >= 0.5 px); each
+scale σ: the result matches a 24×24 Gauss product rule to 3e-8 for σ >= 0.5 px); each
 node adds ``k(p_y − y)`` × the x-differences of ``S`` to a ±(5σ + ½) px window, and a cumulative
 sum along rows restores ``S``'s plateau. Exact up to that quadrature, and the sum over
 pixels is still the area.

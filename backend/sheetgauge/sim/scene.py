@@ -27,8 +27,9 @@ the two edge circles cross; thin webs between holes (or a hole and the outline) 
 need nothing special. A non-convex outline (notches) can make ``ψ`` overlap itself
 (winding 2) near its concave corners; there ``ψ`` is replaced by the outline of its
 non-zero-winding region (Clipper, on a 6e-8 px integer grid), so the dark set is exact
-everywhere. The top face is ``S`` at height ``T`` (always visible). Everything is projected with the
-full camera model and rasterised with exact area coverage (:mod:`.raster`).
+everywhere. The top face is ``S`` at height ``T`` (always visible). Everything is
+projected with the full camera model and rasterised with exact area coverage
+(:mod:`.raster`).
 
 Radiance: ``L = L_b (1 − c_dark) + g_wall (c_dark − c_top) + g_top c_top`` with the
 backlight field ``L_b`` (uneven), the wall grey and the top-face grey, where the
