@@ -424,3 +424,43 @@ def test_admin_makes_a_key_shown_once_that_signs_in(page, server, browser_contex
         assert nav_views(other) == ["history", "parts"]
     finally:
         other.close()
+
+
+# ------------------------------------------------------------------ failures, never a blank screen
+def test_server_failures_give_readable_messages(page, server, px_measurement):
+    sign_in(page, server)
+    # the server unreachable for the history list
+    page.route("**/api/v1/measurements?*", lambda route: route.abort("connectionrefused"))
+    page.goto(f"{server.url}/#/history")
+    err = page.wait_for_selector("[data-testid=error]")
+    assert "Cannot reach the SheetGauge server" in err.inner_text()
+    assert page.is_visible("[data-testid=apply-filters]")  # the view is still there
+    page.unroute("**/api/v1/measurements?*")
+    # a proxy's HTML error page instead of JSON
+    page.route(
+        f"**/api/v1/measurements/{px_measurement['id']}",
+        lambda route: route.fulfill(status=502, content_type="text/html", body="<html><body><h1>502 Bad Gateway</h1></body></html>"),
+    )
+    page.goto(f"{server.url}/#/history/{px_measurement['id']}")
+    err = page.wait_for_selector("[data-testid=error]")
+    assert "The server is unreachable: 502 Bad Gateway" in err.inner_text()
+    page.unroute(f"**/api/v1/measurements/{px_measurement['id']}")
+    # a record that does not exist: the API's own message
+    page.goto(f"{server.url}/#/history/0123456789abcdef")
+    err = page.wait_for_selector("[data-testid=error]")
+    with server.client() as c:
+        msg = c.get("/measurements/0123456789abcdef").json()["error"]["message"]
+    assert msg in err.inner_text()
+    # a key revoked while signed in: back to sign-in, saying why
+    with server.client() as c:
+        k = c.post("/keys", json={"name": "short-lived", "role": "qa"}).json()
+    page.goto(server.url + "/#/signin")
+    page.evaluate("sessionStorage.clear()")
+    sign_in(page, server, k["key"])
+    with server.client() as c:
+        c.delete(f"/keys/{k['id']}").raise_for_status()
+    page.goto(f"{server.url}/#/history?limit=3")
+    err = page.wait_for_selector("[data-testid=error]")
+    assert "You were signed out" in err.inner_text()
+    assert page.is_visible("[data-testid=api-key]")
+    assert page.evaluate("sessionStorage.length") == 0

@@ -364,16 +364,24 @@ export function measurementItems(rec) {
 }
 
 /** Overlay items for one calibration image: detected centres coloured by residual. */
+export function residualGain(per) {
+  const m = (per.residuals_px || []).map((r) => (Array.isArray(r) ? Math.hypot(r[0], r[1]) : Math.abs(r)));
+  return m.length && Math.max(...m) > 0 ? 24 / Math.max(...m) : 0;
+}
+
 export function calibrationItems(per) {
   const pts = per.points_px || [];
   const res = per.residuals_px || [];
   const mags = res.map((r) => (Array.isArray(r) ? Math.hypot(r[0], r[1]) : Math.abs(r)));
   const vectors = res.map((r) => (Array.isArray(r) ? r : null));
   const colors = mags.map((m) => (m < 0.1 ? COLORS.pass : m < 0.3 ? COLORS.near : COLORS.fail));
+  // residual arrows: the largest is drawn 24 screen px long, whatever the zoom
+  const maxMag = mags.length ? Math.max(...mags) : 0;
+  const gain = maxMag > 0 ? 24 / maxMag : 0;
   return [{
     id: 'calib:points', type: 'markers', layer: 'points', pts, size: 6, width: 1.5,
     color: COLORS.pass, colors: colors.length === pts.length ? colors : null,
-    vectors: vectors.some(Boolean) ? vectors : null, vectorGain: 200,
+    vectors: vectors.some(Boolean) ? vectors : null, vectorGain: gain,
     info: (i) => ({
       title: `Detected point ${i}`,
       rows: [['centre px', fmtPoint(pts[i], 'px')], ['reprojection error', mags[i] !== undefined ? `${num(mags[i], 4)} px` : '—']],

@@ -359,7 +359,7 @@ export class OverlayViewer {
         const g = it.vectorGain || 1;
         ctx.beginPath();
         ctx.moveTo(x, y);
-        ctx.lineTo(x + it.vectors[i][0] * g * s, y + it.vectors[i][1] * g * s);
+        ctx.lineTo(x + it.vectors[i][0] * g, y + it.vectors[i][1] * g); // screen px per px of residual
         ctx.stroke();
       }
     }

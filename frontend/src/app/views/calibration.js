@@ -3,7 +3,7 @@
 import { api, pollRecord, blobUrl } from '../api.js';
 import { h, clear, field, errorBox, fmtTime, shortId, num, chip, banner } from '../ui.js';
 import { OverlayViewer } from '../viewer.js';
-import { calibrationItems, detectionItems } from '../overlay.js';
+import { calibrationItems, detectionItems, residualGain } from '../overlay.js';
 import { progressBlock } from '../result.js';
 
 const EXAMPLES = {
@@ -166,13 +166,16 @@ async function renderReport(root, id, session) {
         h('td', i), h('td', p.name), h('td.num', `${p.points_found} / ${p.points_expected}`), h('td.num', num(e, 4)), h('td', chip(st, st === 'pass' ? 'good' : st === 'near' ? 'fair' : st === 'fail' ? 'poor' : '—')));
     })));
   clear(host, h('div.row', act, actMsg), h('div.result-grid', h('div', imgTitle, viewerHost), h('aside.side', h('h3', 'Report'), report, h('h3', 'Images'), perTable,
-    h('p.muted', 'Crosses: detected centres, green < 0.1 px, amber < 0.3 px, red beyond; the short lines are the reprojection residuals × 200.'))));
+    h('p.muted', { 'data-testid': 'residual-note' }, 'Crosses: detected centres, green < 0.1 px, amber < 0.3 px, red beyond; the short lines are the reprojection residuals, magnified.'))));
   viewer = new OverlayViewer(viewerHost);
   window.sgViewer = viewer;
   async function showImage(i) {
     for (const tr of perTable.querySelectorAll('tbody tr')) tr.classList.toggle('picked', Number(tr.dataset.index) === i);
     imgTitle.textContent = `Image ${i}: ${per[i].name} · ${per[i].points_found} points · mean ${num(per[i].mean_reprojection_px, 4)} px`;
     viewer.setItems(calibrationItems(per[i]));
+    const g = residualGain(per[i]);
+    const note = host.querySelector('[data-testid=residual-note]');
+    if (note && g) note.textContent = `Crosses: detected centres, green < 0.1 px, amber < 0.3 px, red beyond; the lines are the reprojection residuals, ${Math.round(g).toLocaleString('en')}× magnified (the largest, ${num(24 / g, 4)} px, drawn 24 screen px long).`;
     try { await viewer.open(await blobUrl(`/calibrations/${encodeURIComponent(id)}/images/${i}`)); } catch (err) { viewerHost.prepend(errorBox(err, 'Image not loaded')); }
   }
   if (per.length) await showImage(0);
