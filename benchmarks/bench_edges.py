@@ -516,6 +516,58 @@ def bench_speed(runs=9):
     return text, res
 
 
+# ------------------------------------------------------------------ narrow slots
+
+
+def bench_slots(widths=(2, 3, 4, 5, 6, 8, 12), noises=(0.0, 1.0, 2.0), sigma=0.85, trials=20, seed=5):
+    """Two close edges of opposite polarity (a dark slot): the 11-sample window of one
+    reaches the other; the erf trims those samples.  Mean signed error of each side
+    (positive = the slot reads wider), vertical slot through a 40x40 image."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    worst0 = 0.0
+    for w in widths:
+        off = rng.uniform(-0.5, 0.5)
+        x0, x1 = 19.5 + off - w / 2, 19.5 + off + w / 2
+        left = _shifted_edge(180.0, x0, sigma)
+        right = _shifted_edge(0.0, x1, sigma)
+        base = np.maximum(left, right)
+        cells = [f"{w:g}"]
+        for noise in noises:
+            el, er = [], []
+            for _ in range(trials if noise else 1):
+                img = base + rng.normal(0, noise, base.shape) if noise else base
+                ep = E.detect_edges(img)
+                mid = (ep.pixel[:, 1] > 8) & (ep.pixel[:, 1] < 31)
+                xl = ep.xy[mid & (ep.xy[:, 0] < 19.5 + off), 0]
+                xr = ep.xy[mid & (ep.xy[:, 0] > 19.5 + off), 0]
+                el.append(np.mean(x0 - xl) if len(xl) else np.nan)
+                er.append(np.mean(xr - x1) if len(xr) else np.nan)
+            a, b = float(np.nanmean(el)), float(np.nanmean(er))
+            if noise == 0 and w >= 5:
+                worst0 = max(worst0, abs(a), abs(b))
+            cells.append(f"{a:+.4f} / {b:+.4f}")
+        rows.append(cells)
+    text = (f"Dark slot of width w between two straight vertical edges (PSF sigma {sigma} px + pixel box, "
+            f"grey 20 | 230, random sub-pixel position), `detect_edges`; mean outward error of the left / "
+            f"right edge over the 22 central rows ({trials} noise realisations). Without the trimming a "
+            f"6 px slot read each side 0.045 px out. What remains is the other edge's tail below the trimming "
+            f"threshold: up to 0.015 px at 5 px and 0.037 px at 4 px depending on the phase (the test sweeps "
+            f"it). Below ~4 px the slot never reaches the dark level (its darkest pixel is 53-80 grey for "
+            f"w = 2), so no single-edge fit can place both sides; such points carry a large `residual` (3 grey at w = 2 against 0.4 on a clean "
+            f"edge), and a joint two-edge model would be needed.\n\n"
+            + md_table(["w px", *(f"noise {n:g}: left / right" for n in noises)], rows))
+    return text, worst0
+
+
+def _shifted_edge(angle_deg, x_line, sigma, size=40):
+    """Vertical edge at column x_line (normal angle 0 or 180 deg) as a float image."""
+    n = np.array([math.cos(math.radians(angle_deg)), math.sin(math.radians(angle_deg))])
+    y, x = np.mgrid[0:size, 0:size].astype(float)
+    D = (x - x_line) * n[0]
+    return 20.0 + 210.0 * box_step(D, n, sigma)
+
+
 # ------------------------------------------------------------------ simulator part
 
 
@@ -632,6 +684,9 @@ def main():
     c_text, c_sum = bench_circles()
     parts.append("### Circles, radius 5-200 px, with the curvature correction\n\n" + c_text)
     print(c_text, flush=True)
+    sl_text, sl_worst = bench_slots()
+    parts.append("### Narrow slots (two close edges)\n\n" + sl_text)
+    print(sl_text, flush=True)
     h_text = bench_sim_holes()
     parts.append("### Simulator part image: holes end to end\n\n" + h_text)
     print(h_text, flush=True)
@@ -679,6 +734,8 @@ def main():
                   f"worst RMS {worst_drms:.4f}, worst bias {worst_d:.4f}"))
     ratio_pt = max(v["pt_rms"] / v["b_pt"] for (R, pol, nz), v in c_sum.items() if nz > 0 and R >= 10)
     goals.append(("circles R >= 10, noise > 0: per-point RMS <= 1.5 x CRLB", ratio_pt <= 1.5, f"worst ratio {ratio_pt:.2f}"))
+    goals.append(("(extra) narrow slots 5-12 px noise-free: each side within 0.02 px", sl_worst < 0.02,
+                  f"worst {sl_worst:.4f}"))
     td, tc, n = s_res["erf"]
     goals.append(("speed: Canny + erf refinement of every point <= 50 ms median", td <= 50.0,
                   f"{td:.1f} ms = {td / tc:.1f} x bare Canny ({tc:.1f} ms), {n} points"))

@@ -277,3 +277,29 @@ def test_known_blur_option_fits_with_that_blur():
     assert np.allclose(fixed.sigma_px, np.median(free.sigma_px))
     wrong = detect_edges(img, blur_px=2.0)  # a wrong blur shows in the residual
     assert np.median(wrong.residual) > 10 * np.median(fixed.residual)
+
+
+
+@pytest.mark.parametrize("width", [5.0, 6.0, 8.0])
+@pytest.mark.parametrize("offset", [0.0, 0.3])
+@pytest.mark.parametrize("dark_slot", [True, False])
+def test_narrow_slot_edges_are_not_pulled_by_the_other_side(width, offset, dark_slot):
+    # the 11-sample window of one edge reaches the other side of slots < 10 px wide;
+    # those samples are trimmed (untrimmed: 0.045 px at 6 px).  What is left is the
+    # other edge's sub-threshold tail: measured <= 0.015 px at 5 px over all phases,
+    # <= 0.004 px at 6 px.  At 4 px it reaches 0.037 px and below that the slot never
+    # reaches the dark level (single-edge fits cannot resolve it; see the benchmark).
+    c = 20.0 + offset
+    left, _ = render_edge((40, 40), np.pi, (c - width / 2, 20.0), 0.8)
+    right, _ = render_edge((40, 40), 0.0, (c + width / 2, 20.0), 0.8)
+    img = np.maximum(left, right)
+    img = img if dark_slot else 250.0 - img
+    ep = detect_edges(img)
+    mid = (ep.pixel[:, 1] > 10) & (ep.pixel[:, 1] < 30)
+    xl = ep.xy[mid & (ep.xy[:, 0] < c), 0]
+    xr = ep.xy[mid & (ep.xy[:, 0] > c), 0]
+    assert len(xl) >= 19 and len(xr) >= 19
+    assert abs(np.mean(xl) - (c - width / 2)) < 0.02
+    assert abs(np.mean(xr) - (c + width / 2)) < 0.02
+    assert np.abs(xl - (c - width / 2)).max() < 0.03
+    assert np.abs(xr - (c + width / 2)).max() < 0.03

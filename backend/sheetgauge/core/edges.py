@@ -99,6 +99,7 @@ __all__ = [
     "correct_curvature",
     "curvature_bias_px",
     "detect_edges",
+    "noise_sigma",
     "refine_edges",
     "sample_profiles",
 ]
@@ -199,6 +200,16 @@ def _otsu_levels(sample: np.ndarray) -> tuple[float, float, float]:
     dark = m0[k] / w0[k] if w0[k] > 0 else float(k)
     bright = (mt - m0[k]) / w1[k] if w1[k] > 0 else float(k)
     return float(k) + 0.5, float(dark), float(bright)
+
+
+def noise_sigma(image: np.ndarray) -> float:
+    """Robust grey-noise sigma (input units) from horizontal pixel differences on ~64
+    rows: ``median |I(x+1) - I(x)| / (0.6745 sqrt 2)``; edges are too few to move the
+    median.  0 for a noise-free image."""
+    img = np.asarray(image)
+    rows = img[:: max(1, img.shape[0] // 64)].astype(np.float64)
+    d = np.abs(np.diff(rows, axis=1)).ravel()
+    return float(np.median(d)) / (0.6745 * np.sqrt(2.0))
 
 
 def _noise_sigma8(img8: np.ndarray) -> float:
@@ -547,21 +558,22 @@ _KAPPA_STRAIGHT = 0.02  # 1/px: below this (R > 50 px) the edge is fitted as str
 
 
 def _refine_erf(P: np.ndarray, u: np.ndarray, iters: int = 2, step: np.ndarray | None = None,
-                kappa: np.ndarray | None = None, blur: float | None = None) -> ProfileFit:
+                kappa: np.ndarray | None = None, blur: float | None = None,
+                noise: float = 0.0) -> ProfileFit:
     """Erf fit (:func:`_fit_erf`), with the curved-edge geometry only where it matters
     (``|kappa| > 0.02``/px, radius < 50 px: the straight model is within 3e-4 px
     beyond that and twice as cheap)."""
     if kappa is None:
-        return _fit_erf(P, u, iters, step, None, blur)
+        return _fit_erf(P, u, iters, step, None, blur, noise)
     N = P.shape[0]
     c = np.ones(N) if step is None else np.asarray(step, np.float64)
     curved = np.abs(np.nan_to_num(kappa)) > _KAPPA_STRAIGHT
     if not curved.any():
-        return _fit_erf(P, u, iters, c, None, blur)
+        return _fit_erf(P, u, iters, c, None, blur, noise)
     if curved.all():
-        return _curved_fit(P, u, iters, c, kappa, blur)
-    a = _fit_erf(P[~curved], u, iters, c[~curved], None, blur)
-    b = _curved_fit(P[curved], u, iters, c[curved], kappa[curved], blur)
+        return _curved_fit(P, u, iters, c, kappa, blur, noise)
+    a = _fit_erf(P[~curved], u, iters, c[~curved], None, blur, noise)
+    b = _curved_fit(P[curved], u, iters, c[curved], kappa[curved], blur, noise)
     out = {}
     for name in ("t", "contrast", "sigma", "residual", "ok"):
         arr = np.empty(N, dtype=getattr(a, name).dtype)
@@ -571,10 +583,52 @@ def _refine_erf(P: np.ndarray, u: np.ndarray, iters: int = 2, step: np.ndarray |
     return ProfileFit(**out)
 
 
+_TRIM = 0.02  # of the window's grey range (or 4 noise sigmas): a rise this big past the plateau
+
+
+def _trim_other_edges(PT: np.ndarray, noise: float = 0.0):
+    """Leave out the samples of a neighbouring edge (a narrow slot, a wall crescent,
+    the far side of a small disc).
+
+    ``PT`` (K, N) runs dark -> bright; the edge is the steepest rise.  Walking out of
+    it into the dark side, once the profile climbs more than ``max(0.02 range, 4
+    noise)`` above the darkest sample so far (``range`` the window's grey range,
+    ``noise`` the image's noise sigma), that sample and all beyond belong to another
+    edge; likewise for a drop on the bright side.  Returns the 0/1 weights
+    (None when nothing is trimmed) and the profile with trimmed samples replaced by
+    the plateau value reached (for the moment start).  A loop over the K samples,
+    vectorised over the N profiles.
+    """
+    K, N = PT.shape
+    j = np.argmax(np.diff(PT, axis=0), axis=0)  # steepest rise between j and j + 1
+    thr = np.maximum(_TRIM * (PT.max(axis=0) - PT.min(axis=0)), 4.0 * float(noise))
+    ex = np.zeros((K, N), bool)
+    Ppad = PT.copy()
+    run = np.full(N, np.inf, PT.dtype)
+    bad = np.zeros(N, bool)
+    for k in range(K - 1, -1, -1):  # dark side, outward
+        side = k <= j
+        bad = bad | (side & (PT[k] > run + thr))
+        run = np.where(side & ~bad, np.minimum(run, PT[k]), run)
+        ex[k] = bad & side
+        Ppad[k] = np.where(ex[k], run, PT[k])
+    run = np.full(N, -np.inf, PT.dtype)
+    bad = np.zeros(N, bool)
+    for k in range(K):  # bright side, outward
+        side = k > j
+        bad = bad | (side & (PT[k] < run - thr))
+        run = np.where(side & ~bad, np.maximum(run, PT[k]), run)
+        ex[k] |= bad & side
+        Ppad[k] = np.where(bad & side, run, Ppad[k])
+    if not ex.any():
+        return None, PT
+    return (~ex).astype(PT.dtype), Ppad
+
+
 _KAPPA_REFIT = 0.05  # 1/px (R < 20 px): refit with the curvature moved onto the edge
 
 
-def _curved_fit(P, u, iters, c, kappa, blur) -> ProfileFit:
+def _curved_fit(P, u, iters, c, kappa, blur, noise=0.0) -> ProfileFit:
     """Erf fit with curvature; where the edge is tightly curved, a second fit with the
     curvature carried from the coarse pixel onto the edge.
 
@@ -583,14 +637,14 @@ def _curved_fit(P, u, iters, c, kappa, blur) -> ProfileFit:
     edge's own curvature is ``kappa / (1 - kappa e)``.  At R = 5 px this halves the
     curvature error and cuts the per-point scatter from 0.019 to 0.013 px.
     """
-    f = _fit_erf(P, u, iters, c, kappa, blur)
+    f = _fit_erf(P, u, iters, c, kappa, blur, noise)
     tight = np.flatnonzero(f.ok & (np.abs(kappa) > _KAPPA_REFIT))
     if len(tight) == 0:
         return f
     e = -f.t[tight] * c[tight]
     ke = kappa[tight] * e
     k0 = kappa[tight] / (1.0 - np.clip(ke, -0.5, 0.5))
-    g = _fit_erf(P[tight], u, iters, c[tight], k0, blur)
+    g = _fit_erf(P[tight], u, iters, c[tight], k0, blur, noise)
     out = {name: getattr(f, name).copy() for name in ("t", "contrast", "sigma", "residual", "ok")}
     for name in out:
         out[name][tight] = getattr(g, name)
@@ -598,7 +652,8 @@ def _curved_fit(P, u, iters, c, kappa, blur) -> ProfileFit:
 
 
 def _fit_erf(P: np.ndarray, u: np.ndarray, iters: int = 2, step: np.ndarray | None = None,
-             kappa: np.ndarray | None = None, blur: np.ndarray | None = None) -> ProfileFit:
+             kappa: np.ndarray | None = None, blur: np.ndarray | None = None,
+             noise: float = 0.0) -> ProfileFit:
     """ML fit of ``A + B Phi(d_k(t) / s)``: Gauss–Newton over (A, B, t, s), batched.
 
     ``d_k(t)`` is the signed distance (bright side positive) of sample ``k``, at
@@ -625,10 +680,11 @@ def _fit_erf(P: np.ndarray, u: np.ndarray, iters: int = 2, step: np.ndarray | No
     c = np.ones(N) if step is None else np.asarray(step, np.float64)
     curved = kappa is not None and bool(np.any(kappa != 0))
     PT = np.ascontiguousarray(P.T, dtype=f32)  # (K, N)
-    t0, h1, h2, ok0 = _moment_step(PT, u)
+    Wt, Ppad = _trim_other_edges(PT, noise)
+    t0, h1, h2, ok0 = _moment_step(Ppad, u)
     t = np.where(ok0, np.clip(t0, u[0], u[-1]), 0.0).astype(np.float64)
-    A = 0.5 * (PT[0] + PT[1]).astype(np.float64)
-    B = 0.5 * (PT[-1] + PT[-2]).astype(np.float64) - A
+    A = 0.5 * (Ppad[0] + Ppad[1]).astype(np.float64)
+    B = 0.5 * (Ppad[-1] + Ppad[-2]).astype(np.float64) - A
     # blur start from the steepest difference: slope = B / (sqrt(2 pi) s)
     slope = np.diff(PT, axis=0).max(axis=0).astype(np.float64) / (u[1] - u[0])
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -640,7 +696,7 @@ def _fit_erf(P: np.ndarray, u: np.ndarray, iters: int = 2, step: np.ndarray | No
     cc = c.astype(f32)[None, :]
     if curved:
         kk = np.clip(np.nan_to_num(kappa), -0.5, 0.5).astype(f32)[None, :]
-    W = None
+    W = Wt
     Pmax = np.abs(P).max(axis=1) + 1.0
 
     def sum0(a):
@@ -657,6 +713,8 @@ def _fit_erf(P: np.ndarray, u: np.ndarray, iters: int = 2, step: np.ndarray | No
                 z = v * (2.0 * cc + vk) / (S + 1.0)
                 dd = (cc + vk) / S
                 W = (dd > 0.3 * cc).astype(f32)
+                if Wt is not None:
+                    W *= Wt
             else:
                 dd = cc
                 z = v * cc
@@ -839,7 +897,7 @@ def _refine(imgf, xy, nrm, pix, chain, kappa, refiner, half_width, drop_failed,
     else:
         raise EdgeError(f"unknown sampling {sampling!r}; choose one of {SAMPLINGS}")
     if refiner == "erf":
-        fit = _refine_erf(P, offsets, step=step, kappa=ks, blur=blur_px)
+        fit = _refine_erf(P, offsets, step=step, kappa=ks, blur=blur_px, noise=noise_sigma(imgf))
     else:
         fit = _REFINER_FUNCS[refiner](P, offsets)
     # t is along `direction`; its distance along the normal is t * step.
@@ -867,7 +925,11 @@ def _refine(imgf, xy, nrm, pix, chain, kappa, refiner, half_width, drop_failed,
         return ep
     if unique and sampling == "axis":
         horiz = np.abs(direction[:, 0]) > 0
-        key = np.where(horiz, ps[:, 1], -1 - ps[:, 0]).astype(np.int64)
+        # one key per (row or column, polarity): crossings of opposite polarity on one
+        # line are different edges however close (a thin dark line)
+        line = np.where(horiz, ps[:, 1], -1 - ps[:, 0]).astype(np.int64)
+        rising = (direction[:, 0] + direction[:, 1]) > 0
+        key = 2 * line + rising
         pos = np.where(horiz, pts[:, 0], pts[:, 1])
         sel = np.flatnonzero(ok_i)
         keep = sel[_unique_crossings(key[sel], pos[sel], np.abs(fit.t[sel]))]
