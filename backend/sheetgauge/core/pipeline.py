@@ -286,7 +286,7 @@ def _find_contours(g: np.ndarray, level: float, opt: MeasureOptions):
     return out
 
 
-def _check_thickness(g, Q, m, t, delta, pf, T, dark, bright, n_max: int = 150):
+def _check_thickness(g, Q, m, t, delta, pf, T, dark, bright, n_max: int = 120):
     """Is the thickness consistent with the wall crescents in the image?
 
     On the widest crescents (Δ > 1.5 σ) the double-step model is refitted with the
