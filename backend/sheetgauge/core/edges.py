@@ -43,6 +43,12 @@ Refiners (``refiner=``)
     its RMS is ~1.25x the one-row Cramér–Rao bound with the grey levels *known* (the
     price of estimating them is 1.21x for this window).  Batched Gauss–Newton started
     from the moment estimate.  ``s`` (PSF and pixel integration) is ``sigma_px``.
+    Samples that belong to a neighbouring edge (the other side of a narrow slot, the
+    far side of a small disc) are left out of the window (:func:`_trim_other_edges`):
+    slots down to ~5 px read within 0.015 px per side; below ~4 px a slot never
+    reaches its dark level and no single-edge fit can place its sides (large
+    ``residual``).  Tightly curved edges (R < 20 px) get a second fit with their
+    curvature carried from the coarse pixel onto the edge.
 ``"cubic"``
     Paper 000, sec. 2.2, eq. 4: least-squares cubic ``f(u) = a u^3 + b u^2 + c u + d``
     on the grey profile; the edge is its inflection ``f'' = 0``: ``u = -b / (3a)``.
