@@ -35,7 +35,7 @@ def grid_poses():
 def grid_images(noise: float = 1.0):
     cam = small_camera()
     rng = np.random.default_rng(5)
-    return tuple(circle_grid_image(cam, p, GRID, noise_sigma=noise, rng=rng) for p in grid_poses())
+    return tuple(circle_grid_image(cam, p, GRID, noise_sigma=noise, rng=rng, supersample=4) for p in grid_poses())
 
 
 def flat_pose():
@@ -44,4 +44,4 @@ def flat_pose():
 
 @lru_cache(maxsize=None)
 def flat_grid_image(noise: float = 1.0):
-    return circle_grid_image(small_camera(), flat_pose(), GRID, noise_sigma=noise, rng=np.random.default_rng(9))
+    return circle_grid_image(small_camera(), flat_pose(), GRID, noise_sigma=noise, rng=np.random.default_rng(9), supersample=4)

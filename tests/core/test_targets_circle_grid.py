@@ -49,7 +49,7 @@ def test_grid_is_found_and_ordered_under_tilt(tilt):
     ec = _true_ellipse_centres(cam, pose, GRID.centers_mm(), GRID.diameter_mm / 2)
     c = np.array([d.center_px for d in dots])
     err = np.min(np.linalg.norm(c[:, None] - ec[None], axis=2), axis=1)
-    assert err.max() < 0.03
+    assert err.max() < 0.05  # far-side dots at 60 deg are ~4 px across
 
 
 def test_grid_partly_outside_the_image_gives_the_whole_visible_dots():

@@ -176,7 +176,7 @@ def refine_edge_model(
     sigma0_px: float = 1.0,
     iterations: int = 7,
     fixed: tuple[float, float, float] | None = None,
-    shared: bool = False,
+    shared: bool | np.ndarray = False,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Edge location by fitting the blurred-step model to the raw pixels around each
     point, all points at once (no interpolation, so no pixel-locking).
@@ -191,7 +191,8 @@ def refine_edge_model(
 
     With ``fixed = (a, b, s)`` (shared grey levels and blur, e.g. the medians over a
     straight edge's points) only ``δ`` is fitted per point, which lowers its variance;
-    ``shared=True`` does that in a second pass with the medians of the first.
+    ``shared=True`` does that in a second pass with the medians of the first (or, with
+    an integer array, the medians within each group of points, e.g. one per edge).
 
     Returns ``(xy_refined, ok, contrast b, sigma s)``.
     """
@@ -231,7 +232,7 @@ def refine_edge_model(
     hi = np.where(m & (d > 1.5), vals, 0).sum(1) / np.maximum((m & (d > 1.5)).sum(1), 1)
     p = np.column_stack([lo, hi - lo, np.zeros(n), np.full(n, sigma0_px)])
     if fixed is not None:
-        p[:, 0], p[:, 1], p[:, 3] = fixed
+        p[:, 0], p[:, 1], p[:, 3] = (np.broadcast_to(np.asarray(f, dtype=np.float64), (n,)) for f in fixed)
     wa = np.maximum(np.abs(nrm[:, 0:1]), 0.02)
     wb = np.maximum(np.abs(nrm[:, 1:2]), 0.02)
     for _ in range(iterations):
@@ -256,15 +257,22 @@ def refine_edge_model(
         p[:, 3] = np.clip(p[:, 3], 0.2, 5.0)
         if np.max(np.abs(step[:, 2])) < 1e-7:
             break
-    if shared and fixed is None:
+    if shared is not False and shared is not None and fixed is None:
+        groups = np.zeros(n, np.int64) if shared is True else np.asarray(shared, dtype=np.int64)
         okp = (cnt >= 8) & (p[:, 1] > 0) & np.isfinite(p[:, 2]) & (np.abs(p[:, 2]) < half_px - 1.0)
-        if okp.sum() >= 3:
-            med = np.median(p[okp], axis=0)
-            q, ok2, b2, s2 = refine_edge_model(
-                img, xy + p[:, 2:3].clip(-1, 1) * nrm, nrm, half_px=half_px, tangent_half_px=tangent_half_px,
-                iterations=iterations, fixed=(float(med[0]), float(med[1]), float(med[3])),
-            )
-            return q, ok2 & okp, b2, s2
+        fa, fb, fs = p[:, 0].copy(), p[:, 1].copy(), p[:, 3].copy()
+        for g in np.unique(groups):
+            sel = groups == g
+            if (sel & okp).sum() >= 3:
+                med = np.median(p[sel & okp], axis=0)
+                fa[sel], fb[sel], fs[sel] = med[0], med[1], med[3]
+            else:
+                okp &= ~sel
+        q, ok2, b2, s2 = refine_edge_model(
+            img, xy + np.where(okp, p[:, 2], 0.0).clip(-1, 1)[:, None] * nrm, nrm, half_px=half_px,
+            tangent_half_px=tangent_half_px, iterations=5, fixed=(fa, fb, fs),
+        )
+        return q, ok2 & okp, b2, s2
     a, b, dl, s = p.T
     ok = (cnt >= 8) & (b > 0) & (np.abs(dl) < half_px - 1.0) & np.isfinite(dl) & (s < 4.9) & (s > 0.21)
     dl = np.where(ok, dl, 0.0)

@@ -15,6 +15,7 @@ The PNG is rasterised exactly (4 × 4 supersampling of the pixels on an edge) at
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Sequence
 
 import cv2
@@ -122,21 +123,31 @@ class CodedBoardLayout:
         }
 
     # -- drawing ------------------------------------------------------------------
-    def inside(self, xy: np.ndarray) -> np.ndarray:
-        """True where the board is bright (board-frame mm, any leading shape)."""
+    @cached_property
+    def _lookup(self):
         from scipy.spatial import cKDTree
 
+        C = np.array([[t[1], t[2]] for t in self.targets], dtype=np.float64)
+        bits = np.array([code_bits(t[0]) for t in self.targets], dtype=bool)
+        return cKDTree(C), C, bits
+
+    def inside(self, xy: np.ndarray) -> np.ndarray:
+        """True where the board is bright (board-frame mm, any leading shape)."""
         shp = xy.shape[:-1]
         p = xy.reshape(-1, 2)
-        C = np.array([[t[1], t[2]] for t in self.targets], dtype=np.float64)
-        _, idx = cKDTree(C).query(p)
-        rel = p - C[idx]
-        rr = np.hypot(rel[:, 0], rel[:, 1])
-        sec = np.minimum((np.mod(np.arctan2(rel[:, 1], rel[:, 0]), 2 * np.pi) / (np.pi / 6)).astype(int), 11)
-        bits = np.array([code_bits(t[0]) for t in self.targets], dtype=bool)
-        on = (rr < self.center_radius_mm) | (
-            (rr >= self.ring_inner_radius_mm) & (rr < self.ring_outer_radius_mm) & bits[idx, sec]
-        )
+        tree, C, bits = self._lookup
+        on = np.zeros(len(p), bool)
+        # only points within an outer radius of some target can be bright
+        d, idx = tree.query(p, distance_upper_bound=self.ring_outer_radius_mm)
+        near = np.isfinite(d)
+        if np.any(near):
+            i = idx[near]
+            rel = p[near] - C[i]
+            rr = d[near]
+            sec = np.minimum((np.mod(np.arctan2(rel[:, 1], rel[:, 0]), 2 * np.pi) / (np.pi / 6)).astype(int), 11)
+            on[near] = (rr < self.center_radius_mm) | (
+                (rr >= self.ring_inner_radius_mm) & (rr < self.ring_outer_radius_mm) & bits[i, sec]
+            )
         return on.reshape(shp)
 
     def svg(self, *, labels: bool = True) -> str:

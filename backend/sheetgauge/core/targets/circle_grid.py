@@ -52,6 +52,7 @@ __all__ = [
     "detect_circle_grid",
     "detect_circles",
     "fit_dot_ellipse",
+    "fit_dot_ellipses",
 ]
 
 
@@ -152,42 +153,71 @@ def _blob_candidates(mask: np.ndarray, min_area: float, border_px: int = 2) -> l
 # sub-pixel ellipse of one dot
 
 
-def fit_dot_ellipse(
-    img: np.ndarray, coarse: Ellipse, *, dark_inside: bool = True, n_points: int | None = None, iterations: int = 2
-) -> tuple[Ellipse, int, float]:
-    """Refine a coarse ellipse of a dark (or bright) disc to its sub-pixel edge.
+def fit_dot_ellipses(
+    img: np.ndarray, coarse: list[Ellipse], *, dark_inside: bool = True, iterations: int = 2
+) -> list[tuple[Ellipse, int, float] | None]:
+    """Refine coarse ellipses of dark (or bright) discs to their sub-pixel edges, all
+    discs at once.
 
-    Samples the coarse ellipse at ``n_points`` parameters, moves each point along the
-    conic normal to the Gaussian-fitted grey edge, rejects outliers (3.5 MAD of the
-    geometric residual) and refits by Halir–Flusser; repeats ``iterations`` times with
-    the refined ellipse. Returns ``(ellipse, n_points_used, rms_residual_px)``.
+    Samples each coarse ellipse about once per pixel of perimeter, moves each point
+    along the conic normal to the fitted grey edge (:func:`refine_edge_model`, one
+    vectorised call for all discs), rejects outliers (3.5 MAD of the geometric
+    residual) and refits each disc by Halir–Flusser; repeats ``iterations`` times with
+    the refined ellipses. Returns ``(ellipse, n_points_used, rms_residual_px)`` per disc,
+    or ``None`` where a disc could not be refined.
     """
-    e = coarse
-    if n_points is None:
-        perim = np.pi * (3 * (e.a + e.b) - np.sqrt((3 * e.a + e.b) * (e.a + 3 * e.b)))
-        n_points = int(np.clip(perim, 48, 2048))
-    t = np.linspace(0, 2 * np.pi, n_points, endpoint=False)
-    half = float(np.clip(0.25 * e.b, 2.0, 4.0))
-    used, rms = 0, np.inf
+    cur: list[Ellipse | None] = list(coarse)
+    out: list[tuple[Ellipse, int, float] | None] = [None] * len(coarse)
     for it in range(iterations):
-        p = ellipse_points(e, t)
-        nrm = conic_normals(e.coeffs, p)  # outward
-        if not dark_inside:
-            nrm = -nrm
-        q, ok, _, _ = refine_edge_model(img, p, nrm, half_px=half if it == 0 else min(half, 3.0))
-        q = q[ok]
-        if len(q) < 12:
-            raise EllipseFitError("too few sub-pixel edge points on the dot")
-        c = fit_ellipse_conic(q)
-        r = sampson_distance(c, q)
-        mad = np.median(np.abs(r - np.median(r))) * 1.4826 + 1e-4
-        keep = np.abs(r - np.median(r)) < max(3.5 * mad, 0.05)
-        q = q[keep]
-        c = fit_ellipse_conic(q)
-        e = ellipse_from_conic(c)
-        used = len(q)
-        rms = float(np.sqrt(np.mean(sampson_distance(c, q) ** 2)))
-    return e, used, rms
+        pts, nrms, lab, halves = [], [], [], []
+        for k, e in enumerate(cur):
+            if e is None:
+                continue
+            perim = np.pi * (3 * (e.a + e.b) - np.sqrt(max((3 * e.a + e.b) * (e.a + 3 * e.b), 0.0)))
+            n = int(np.clip(perim, 48, 2048))
+            t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+            p = ellipse_points(e, t)
+            nrm = conic_normals(e.coeffs, p)  # outward
+            pts.append(p)
+            nrms.append(nrm if dark_inside else -nrm)
+            lab.append(np.full(n, k))
+            half = float(np.clip(0.25 * e.b, 2.0, 4.0))
+            halves.append(np.full(n, half if it == 0 else min(half, 3.0)))
+        if not pts:
+            break
+        P, N, L, Hh = np.concatenate(pts), np.concatenate(nrms), np.concatenate(lab), np.concatenate(halves)
+        q = np.empty_like(P)
+        ok = np.zeros(len(P), bool)
+        for hv in np.unique(Hh):  # the window size is a scalar per call
+            sel = Hh == hv
+            q[sel], ok[sel], _, _ = refine_edge_model(img, P[sel], N[sel], half_px=float(hv))
+        for k in np.unique(L):
+            qk = q[(L == k) & ok]
+            if len(qk) < 12:
+                cur[k], out[k] = None, None
+                continue
+            try:
+                c = fit_ellipse_conic(qk)
+                r = sampson_distance(c, qk)
+                mad = np.median(np.abs(r - np.median(r))) * 1.4826 + 1e-4
+                qk = qk[np.abs(r - np.median(r)) < max(3.5 * mad, 0.05)]
+                e = fit_ellipse(qk)
+            except EllipseFitError:
+                cur[k], out[k] = None, None
+                continue
+            cur[k] = e
+            out[k] = (e, len(qk), float(np.sqrt(np.mean(sampson_distance(e.coeffs, qk) ** 2))))
+    return out
+
+
+def fit_dot_ellipse(
+    img: np.ndarray, coarse: Ellipse, *, dark_inside: bool = True, iterations: int = 2
+) -> tuple[Ellipse, int, float]:
+    """One disc of :func:`fit_dot_ellipses`; raises :class:`EllipseFitError` on failure."""
+    r = fit_dot_ellipses(img, [coarse], dark_inside=dark_inside, iterations=iterations)[0]
+    if r is None:
+        raise EllipseFitError("too few sub-pixel edge points on the disc")
+    return r
 
 
 def detect_circles(
@@ -198,11 +228,11 @@ def detect_circles(
     img = as_float_image(image)
     mask = _dark_mask(img, max_dot_px)
     out: list[DarkCircle] = []
-    for b in _blob_candidates(mask, min_area_px):
-        try:
-            e, n, rms = fit_dot_ellipse(img, b.ellipse)
-        except EllipseFitError:
+    blobs = _blob_candidates(mask, min_area_px)
+    for r in fit_dot_ellipses(img, [b.ellipse for b in blobs]):
+        if r is None:
             continue
+        e, n, rms = r
         out.append(DarkCircle(center_px=(float(e.center[0]), float(e.center[1])), ellipse=e, n_edge_points=n, residual_px=rms))
     return out
 
@@ -414,11 +444,12 @@ def detect_circle_grid(
         raise CircleGridNotFound("the visible dots span fewer than 3 rows or columns")
     kmin = keys.min(0)
     dots: list[GridDot] = []
-    for (i, j), k in sorted(assigned.items(), key=lambda kv: (kv[0][1], kv[0][0])):
-        try:
-            e, n, rms = fit_dot_ellipse(img, blobs[k].ellipse)
-        except EllipseFitError:
+    items = sorted(assigned.items(), key=lambda kv: (kv[0][1], kv[0][0]))
+    fits = fit_dot_ellipses(img, [blobs[k].ellipse for _, k in items])
+    for ((i, j), k), r in zip(items, fits):
+        if r is None:
             continue
+        e, n, rms = r
         dots.append(
             GridDot(
                 center_px=(float(e.center[0]), float(e.center[1])),

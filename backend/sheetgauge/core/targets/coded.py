@@ -377,6 +377,7 @@ def radial_center(
 def _radial_edges(
     img: np.ndarray,
     labels: np.ndarray,
+    stats: np.ndarray,
     e: Ellipse,
     to_image,
     ri: float,
@@ -399,10 +400,14 @@ def _radial_edges(
     scale = np.sqrt(e.a * e.b)  # px per unit rho (rough)
     thr = max(1.2, 0.04 * scale * ri)
     edges: list[np.ndarray] = []
+    bases: list[np.ndarray] = []
+    normals: list[np.ndarray] = []
     for comp in comps:
-        ys, xs = np.nonzero(labels == comp)
-        x0, y0 = xs.min(), ys.min()
-        sub = (labels[y0 : ys.max() + 1, x0 : xs.max() + 1] == comp).astype(np.uint8)
+        bx, by, bw, bh = (int(v) for v in stats[comp, :4])
+        sub = (labels[by : by + bh, bx : bx + bw] == comp).astype(np.uint8)
+        ys, xs = np.nonzero(sub)
+        xs, ys = xs + bx, ys + by
+        x0, y0 = bx, by
         cnts, _ = cv2.findContours(np.pad(sub, 1), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         if not cnts:
             return []
@@ -432,22 +437,26 @@ def _radial_edges(
             if s1 - s0 < 2.0:
                 return []
             ss = np.arange(s0, s1 + 1e-9, 0.5)
-            base = m + ss[:, None] * d
             nrm = np.array([-d[1], d[0]])
             if (comp_centroid - m) @ nrm < 0:  # normal toward the bright run
                 nrm = -nrm
-            nn = np.repeat(nrm[None], len(base), 0)
-            # grey levels and blur shared along the straight edge, position per point
-            q, ok, _, _ = refine_edge_model(img, base, nn, half_px=2.75, shared=True)
-            q = q[ok]
-            if len(q) < 4:
-                return []
-            # drop gross outliers from the fitted line
-            m2, d2 = _fit_line(q)
-            r2 = (q - m2) @ np.array([-d2[1], d2[0]])
-            mad = 1.4826 * np.median(np.abs(r2 - np.median(r2))) + 1e-4
-            q = q[np.abs(r2 - np.median(r2)) < max(4 * mad, 0.1)]
-            edges.append(q)
+            bases.append(m + ss[:, None] * d)
+            normals.append(np.repeat(nrm[None], len(ss), 0))
+    if not bases:
+        return []
+    # one batched refinement for all edges; grey levels and blur shared along each
+    # straight edge, the position fitted per point
+    lab = np.concatenate([np.full(len(b), j) for j, b in enumerate(bases)])
+    q, ok, _, _ = refine_edge_model(img, np.concatenate(bases), np.concatenate(normals), half_px=2.75, shared=lab)
+    for j in range(len(bases)):
+        qj = q[(lab == j) & ok]
+        if len(qj) < 4:
+            return []
+        # drop gross outliers from the fitted line
+        m2, d2 = _fit_line(qj)
+        r2 = (qj - m2) @ np.array([-d2[1], d2[0]])
+        mad = 1.4826 * np.median(np.abs(r2 - np.median(r2))) + 1e-4
+        edges.append(qj[np.abs(r2 - np.median(r2)) < max(4 * mad, 0.1)])
     return edges
 
 
@@ -523,7 +532,7 @@ def detect_coded_targets(
             try:
                 # keep the profiles' windows clear of the arcs at both ends of an edge
                 margin = float(np.clip(0.1 * (ro - ri) * np.sqrt(e.a * e.b), 2.5, 4.0))
-                edges = _radial_edges(img, labels, e, _affine_map(e), ri, ro, dec, margin)
+                edges = _radial_edges(img, labels, stats, e, _affine_map(e), ri, ro, dec, margin)
                 if len(edges) >= 4:
                     c_rad, rms, ok = radial_center(edges, e.center)
                     n_edges = int(ok.sum())
