@@ -437,7 +437,6 @@ def part_from_dxf(data: bytes | str, *, name: str = "part", thickness_mm: float 
     order, others profile holes ``P1, ...``). The outer contour's straight edges are
     named ``E1, E2, ...`` in order; the automatic dimension set is attached.
     """
-    import ezdxf
     from ezdxf import recover
 
     try:
@@ -606,28 +605,6 @@ def _sharp_corners(entities, min_turn_deg: float = 10.0) -> np.ndarray:
         if math.degrees(math.acos(max(-1.0, min(1.0, c)))) > min_turn_deg:
             out.append(pa[-1])
     return np.array(out).reshape(-1, 2)
-
-
-def _point_in_poly(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    import cv2
-
-    c = poly.astype(np.float32).reshape(-1, 1, 2)
-    return np.array([cv2.pointPolygonTest(c, (float(x), float(y)), False) > 0 for x, y in pts]) if len(pts) < 64 else \
-        _pip_vec(pts, poly)
-
-
-def _pip_vec(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    """Vectorised even-odd point-in-polygon (chunked)."""
-    x, y = pts[:, 0][:, None], pts[:, 1][:, None]
-    x0, y0 = poly[:, 0][None], poly[:, 1][None]
-    x1, y1 = np.roll(poly[:, 0], -1)[None], np.roll(poly[:, 1], -1)[None]
-    out = np.zeros(len(pts), bool)
-    for s in range(0, len(pts), 256):
-        xs, ys = x[s:s + 256], y[s:s + 256]
-        cond = (y0 > ys) != (y1 > ys)
-        xi = x0 + (ys - y0) * (x1 - x0) / np.where(y1 == y0, 1e-300, y1 - y0)
-        out[s:s + 256] = (cond & (xs < xi)).sum(axis=1) % 2 == 1
-    return out
 
 
 def evaluate_part(

@@ -320,10 +320,6 @@ def _merge_profiles(a, b, sel):
     return replace(a, **out)
 
 
-def _thin_order(n, k):
-    return np.arange(n) if n <= k else np.linspace(0, n - 1, k).round().astype(int)
-
-
 def measure_part(
     image: np.ndarray,
     *,
