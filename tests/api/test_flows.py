@@ -280,3 +280,12 @@ def test_a_laser_image_without_a_laser_calibration_is_refused(api):
     r = api.post("/api/v1/measurements", data={"calibration_id": "none"},
                  files={"image": ("p.png", png(), "image/png"), "laser_image": ("l.png", png(seed=3), "image/png")})
     assert r.status_code == 409 and error_code(r) == "laser_not_calibrated"
+
+
+def test_post_and_get_bodies_read_the_same(api):
+    r = api.post("/api/v1/measurements", data={"calibration_id": "none", "serial_number": "SAME"},
+                 files={"image": ("p.png", png(), "image/png")})
+    posted = r.json()
+    got = api.get(f"/api/v1/measurements/{posted['id']}").json()
+    assert posted["created_at"] == got["created_at"] and posted["created_at"].endswith("Z")
+    assert set(posted) <= set(got)

@@ -126,7 +126,7 @@ async def post_calibration(
             active = active_calibration(s)
         return calibration_dict(c, active.id if active else None, attempts)
 
-    return await run_in_threadpool(respond_job, state, Calibration, rec, to_dict, state.sessions)
+    return await run_in_threadpool(respond_job, state, Calibration, rec, to_dict, state.sessions, CalibrationSchema)
 
 
 def _store_calibration(state, session, principal, target_dict, names, ingested, plane, plane_name) -> str:

@@ -48,8 +48,9 @@ IdPath = Annotated[str, Path(max_length=64)]
 INPUT_ERROR_CODES = {"invalid_input", "image_unreadable", "image_too_large", "image_depth_unsupported"}
 
 
-def respond_job(state, model, rec, to_dict, session_factory) -> Response:
-    """201 with the finished record, 202 while it is queued/running, 422 for bad input."""
+def respond_job(state, model, rec, to_dict, session_factory, schema) -> Response:
+    """201 with the finished record, 202 while it is queued/running, 422 for bad input.
+    The body goes through ``schema`` so it reads exactly like the record's GET."""
     with session_factory() as s:  # closed before to_dict: no nested SQLite transactions
         rec = s.get(model, rec.id)
         attempts = job_attempts(s, rec.id)
@@ -57,9 +58,7 @@ def respond_job(state, model, rec, to_dict, session_factory) -> Response:
     if rec.status == "failed" and rec.error_code in INPUT_ERROR_CODES:
         return error_response(422, rec.error_code, f"{rec.error} ({model.__tablename__[:-1]} {rec.id} recorded as failed)")
     status = 201 if rec.status in ("done", "failed") else 202
-    from fastapi.encoders import jsonable_encoder
-
-    return JSONResponse(jsonable_encoder(body), status_code=status, headers={"Location": f"/api/v1/{model.__tablename__}/{rec.id}"})
+    return JSONResponse(schema.model_validate(body).model_dump(mode="json"), status_code=status, headers={"Location": f"/api/v1/{model.__tablename__}/{rec.id}"})
 
 
 @router.post(
@@ -111,7 +110,7 @@ async def post_measurement(
     )
     await run_in_threadpool(session.close)
     rec = await wait_for_record(state, Measurement, m.id, state.settings.sync_wait_s)
-    return await run_in_threadpool(respond_job, state, Measurement, rec, measurement_dict, state.sessions)
+    return await run_in_threadpool(respond_job, state, Measurement, rec, measurement_dict, state.sessions, MeasurementSchema)
 
 
 Verdict = Literal["pass", "fail"]
