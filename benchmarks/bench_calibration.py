@@ -31,7 +31,7 @@ from scipy.spatial import cKDTree
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results import md_table, write_section  # noqa: E402
 
-from sheetgauge.core.calibration import calibrate  # noqa: E402
+from sheetgauge.core.calibration import calibrate, detect_calibration_targets  # noqa: E402
 from sheetgauge.core.camera import project_plane_points  # noqa: E402
 from sheetgauge.core.targets.board import preferred_codes  # noqa: E402
 from sheetgauge.core.targets.codes import code_bits, sector_index  # noqa: E402
@@ -149,7 +149,7 @@ def part_a() -> tuple[str, dict]:
     summary["fig10_radial_max_r15"] = worst_rad_10
     # Fig. 7: noise
     rows = []
-    noises = np.round(np.arange(0, 0.0501, 0.005 if not QUICK else 0.025), 4)
+    noises = np.round(np.arange(0, 0.0501, 0.01 if not QUICK else 0.025), 4)
     draws = 20 if not QUICK else 5
     img, c = render_p001(_rot(0, 0.5, 0), 20, 40, 80, 297)
     worst7 = {}
@@ -263,12 +263,14 @@ def part_b() -> tuple[str, dict]:
         t_render = time.time() - t0
         tdict = tgt.to_dict()
         t1 = time.time()
-        res = calibrate(imgs, tdict, pim)
+        det = detect_calibration_targets(imgs, tdict, pim)
+        t_det = time.time() - t1
+        res = calibrate(imgs, tdict, pim, detections=det)
         t_cal = time.time() - t1
         variants = [("ellipse centres, bias removed (default)", res)]
         if tdict["type"] == "coded_targets":
-            variants.append(("radial-edge centres (paper 001)", calibrate(imgs, tdict, pim, coded_centers="radial")))
-        variants.append(("ellipse centres, no correction", calibrate(imgs, tdict, pim, correct_center_bias=False)))
+            variants.append(("radial-edge centres (paper 001)", calibrate(imgs, tdict, pim, coded_centers="radial", detections=det)))
+        variants.append(("ellipse centres, no correction", calibrate(imgs, tdict, pim, correct_center_bias=False, detections=det)))
         rows = []
         for name, r in variants:
             K, K0 = r.camera.camera_matrix, cam.camera_matrix
@@ -330,7 +332,7 @@ def part_b() -> tuple[str, dict]:
             f"Centre correction: mean {cc['mean_correction_px']:.4f} px, max {cc['max_correction_px']:.4f} px, "
             f"changed fx by {cc['fx_change_percent']:+.5f} % and the camera height by {cc['camera_height_change_mm']:+.4f} mm, "
             f"RMS {cc['rms_reprojection_before_px']:.4f} -> {cc['rms_reprojection_after_px']:.4f} px "
-            f"({cc['iterations']} iterations). Render {t_render:.0f} s, calibrate {t_cal:.0f} s. Rejected: "
+            f"({cc['iterations']} iterations). Render {t_render:.0f} s, detection {t_det:.0f} s, calibration incl. detection {t_cal:.0f} s. Rejected: "
             f"{[r['name'] + ': ' + r['reason'] for r in res.rejected_images] or 'none'}."
         )
     lines.append(

@@ -53,8 +53,10 @@ __all__ = [
     "PlaneTargetNotFoundError",
     "TargetSpec",
     "TargetSpecError",
+    "CalibrationDetections",
     "calibrate",
     "camera_and_plane",
+    "detect_calibration_targets",
     "ellipse_center_bias",
 ]
 
@@ -184,9 +186,31 @@ class _Observation:
     measured_px: np.ndarray  # (N, 2) as detected
     radius_mm: np.ndarray  # (N,)
     expected: int
+    alt_px: np.ndarray | None = None  # coded targets: the radial-edge centres
+    alt_radius_mm: np.ndarray | None = None
+
+    def using_radial(self) -> "_Observation":
+        if self.alt_px is None:
+            return self
+        return _Observation(self.name, self.object_mm, self.alt_px, self.alt_radius_mm, self.expected)
 
 
-def _observe(image: np.ndarray, spec: TargetSpec, name: str, coded_centers: str = "ellipse") -> _Observation:
+@dataclass(frozen=True)
+class CalibrationDetections:
+    """The target found in every image (from :func:`detect_calibration_targets`), so
+    that several calibrations (e.g. with and without the centre correction) can share
+    one detection pass."""
+
+    spec: TargetSpec
+    size: tuple[int, int]
+    views: tuple[_Observation, ...]
+    rejected: tuple[dict, ...]
+    plane: _Observation | None
+    plane_error: str | None
+    n_images: int
+
+
+def _observe(image: np.ndarray, spec: TargetSpec, name: str) -> _Observation:
     """Detect the target; raises CalibrationError (with the reason) when not usable."""
     if spec.type == "circle_grid":
         try:
@@ -212,15 +236,13 @@ def _observe(image: np.ndarray, spec: TargetSpec, name: str, coded_centers: str 
             + (f"; {len(found) - len(sel)} other codes seen that are not on this board" if len(found) > len(sel) else "")
         )
     obj = np.array([where[t.code] for t in sel], dtype=np.float64)
-    if coded_centers == "radial":
-        # paper 001's radial-edge centres (unbiased); ellipse fallbacks get corrected
-        px = np.array([t.center_px for t in sel], dtype=np.float64)
-        rad = np.array([spec.center_radius_mm if t.method == "ellipse" else np.nan for t in sel])
-    else:
-        # the central ellipse's centre, whose perspective bias the calibration removes
-        px = np.array([t.ellipse_center_px for t in sel], dtype=np.float64)
-        rad = np.full(len(sel), spec.center_radius_mm)
-    return _Observation(name, obj, px, rad, spec.n_points)
+    # the central ellipse's centre, whose perspective bias the calibration removes, and
+    # paper 001's radial-edge centre (unbiased; its ellipse fallbacks get corrected)
+    px = np.array([t.ellipse_center_px for t in sel], dtype=np.float64)
+    rad = np.full(len(sel), spec.center_radius_mm)
+    rpx = np.array([t.center_px for t in sel], dtype=np.float64)
+    rrad = np.array([spec.center_radius_mm if t.method == "ellipse" else np.nan for t in sel])
+    return _Observation(name, obj, px, rad, spec.n_points, rpx, rrad)
 
 
 # ------------------------------------------------------------------------------------
@@ -403,35 +425,11 @@ def _solve_plane(camera: CameraModel, obs: _Observation, correct: bool):
     return rvec.ravel(), tvec.ravel(), px
 
 
-def calibrate(
-    images: Sequence[tuple[str, np.ndarray]],
-    target: dict,
-    plane_image: np.ndarray,
-    *,
-    correct_center_bias: bool = True,
-    max_bias_iterations: int = 6,
-    coded_centers: str = "ellipse",
-) -> CalibrationResult:
-    """Calibrate the camera and the measurement plane (see the module docstring).
-
-    Parameters
-    ----------
-    images : ``(name, image)`` pairs of the target in different poses (>= 3).
-    target : the api-v1 target JSON (``circle_grid`` or ``coded_targets``).
-    plane_image : the target lying flat on the measurement plane.
-    correct_center_bias : remove the perspective bias of ellipse centres.
-    coded_centers : for coded boards, ``"ellipse"`` (central ellipse centres with the
-        bias removed from the pose, the default: they use the whole rim and are the less
-        noisy) or ``"radial"`` (paper 001's radial-edge centres).
-
-    Raises
-    ------
-    TargetSpecError, NotEnoughImagesError, PlaneTargetNotFoundError, CalibrationError
-        (all ``ValueError``) with a message that says what to change.
-    """
+def detect_calibration_targets(
+    images: Sequence[tuple[str, np.ndarray]], target: dict, plane_image: np.ndarray
+) -> CalibrationDetections:
+    """Parse the target and find it in every image (see :func:`calibrate`)."""
     spec = TargetSpec.from_dict(target)
-    if coded_centers not in ("ellipse", "radial"):
-        raise CalibrationError(f"coded_centers must be 'ellipse' or 'radial', got {coded_centers!r}")
     if images is None or len(images) < 3:
         raise NotEnoughImagesError(
             f"got {0 if images is None else len(images)} calibration images; at least 3 views of the target "
@@ -452,7 +450,7 @@ def calibrate(
                 size = sz
             elif sz != size:
                 raise CalibrationError(f"image size {sz[0]}x{sz[1]} differs from the first image's {size[0]}x{size[1]}")
-            obs.append(_observe(img, spec, name, coded_centers))
+            obs.append(_observe(img, spec, name))
         except CalibrationError as exc:
             rejected.append({"name": name, "reason": str(exc)})
     if len(obs) < 3:
@@ -460,7 +458,62 @@ def calibrate(
         raise NotEnoughImagesError(
             f"only {len(obs)} of {len(images)} calibration images show the target usably (3 needed). {why}"
         )
-    assert size is not None
+    plane, perr = None, None
+    try:
+        psz = _to_size(plane_image)
+        if psz != size:
+            raise CalibrationError(f"it is {psz[0]}x{psz[1]}, the calibration images {size[0]}x{size[1]}")
+        plane = _observe(plane_image, spec, "plane_image")
+        if spec.type == "circle_grid" and len(plane.object_mm) < spec.n_points:
+            raise CalibrationError(
+                f"it shows {len(plane.object_mm)} of the grid's {spec.n_points} dots whole; the whole grid "
+                "must be in view to fix the measurement plane's origin"
+            )
+    except CalibrationError as exc:
+        plane, perr = None, str(exc)
+    return CalibrationDetections(spec, size, tuple(obs), tuple(rejected), plane, perr, len(images))
+
+
+def calibrate(
+    images: Sequence[tuple[str, np.ndarray]],
+    target: dict,
+    plane_image: np.ndarray,
+    *,
+    correct_center_bias: bool = True,
+    max_bias_iterations: int = 6,
+    coded_centers: str = "ellipse",
+    detections: CalibrationDetections | None = None,
+) -> CalibrationResult:
+    """Calibrate the camera and the measurement plane (see the module docstring).
+
+    Parameters
+    ----------
+    images : ``(name, image)`` pairs of the target in different poses (>= 3).
+    target : the api-v1 target JSON (``circle_grid`` or ``coded_targets``).
+    plane_image : the target lying flat on the measurement plane.
+    correct_center_bias : remove the perspective bias of ellipse centres.
+    coded_centers : for coded boards, ``"ellipse"`` (central ellipse centres with the
+        bias removed from the pose, the default: they use the whole rim and are the less
+        noisy) or ``"radial"`` (paper 001's radial-edge centres).
+    detections : reuse a :func:`detect_calibration_targets` result (``images``,
+        ``target`` and ``plane_image`` are then ignored).
+
+    Raises
+    ------
+    TargetSpecError, NotEnoughImagesError, PlaneTargetNotFoundError, CalibrationError
+        (all ``ValueError``) with a message that says what to change.
+    """
+    if coded_centers not in ("ellipse", "radial"):
+        raise CalibrationError(f"coded_centers must be 'ellipse' or 'radial', got {coded_centers!r}")
+    det = detections if detections is not None else detect_calibration_targets(images, target, plane_image)
+    spec, size = det.spec, det.size
+    obs = [o.using_radial() if coded_centers == "radial" else o for o in det.views]
+    rejected = list(det.rejected)
+    if len(obs) < 3:
+        why = "; ".join(f"{r['name']}: {r['reason']}" for r in rejected)
+        raise NotEnoughImagesError(
+            f"only {len(obs)} of {det.n_images} calibration images show the target usably (3 needed). {why}"
+        )
 
     # Zhang's method, then outlier views
     points = [o.measured_px for o in obs]
@@ -516,19 +569,9 @@ def calibrate(
     mean = float(dn.mean())
 
     # the measurement plane
-    try:
-        pobs = _observe(plane_image, spec, "plane_image", coded_centers)
-    except CalibrationError as exc:
-        raise PlaneTargetNotFoundError(f"plane_image: {exc}") from None
-    if _to_size(plane_image) != size:
-        raise PlaneTargetNotFoundError(
-            f"plane_image is {_to_size(plane_image)[0]}x{_to_size(plane_image)[1]}, the calibration images {size[0]}x{size[1]}"
-        )
-    if spec.type == "circle_grid" and len(pobs.object_mm) < spec.n_points:
-        raise PlaneTargetNotFoundError(
-            f"plane_image shows {len(pobs.object_mm)} of the grid's {spec.n_points} dots whole; the whole grid "
-            "must be in view to fix the measurement plane's origin"
-        )
+    if det.plane is None:
+        raise PlaneTargetNotFoundError(f"plane_image: {det.plane_error}")
+    pobs = det.plane.using_radial() if coded_centers == "radial" else det.plane
     prv, ptv, ppx = _solve_plane(cam, pobs, correct_center_bias)
     pe = _errors(ppx, pobs.object_mm, cam, prv, ptv)
     pd = np.linalg.norm(pe, axis=1)
