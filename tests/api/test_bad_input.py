@@ -1,4 +1,8 @@
-"""Every bad input gets a 4xx with its stable code, and leaves the stored data as it was."""
+"""Every bad input gets a 4xx with its stable code, and leaves the stored data as it was.
+
+The tests share one app per backend (``api`` below): each checks that its bad request
+changed nothing, so sharing also checks that earlier ones left no trace.
+"""
 
 from __future__ import annotations
 
@@ -9,6 +13,11 @@ import numpy as np
 import pytest
 
 from service_helpers import backlit_part, encode, error_code, png
+
+@pytest.fixture
+def api(shared_api):
+    return shared_api
+
 
 CIRCLES = {"type": "circle_grid", "rows": 7, "cols": 7, "pitch_mm": 40.0, "diameter_mm": 20.0, "plate_thickness_mm": 0.0}
 
