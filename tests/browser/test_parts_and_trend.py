@@ -41,9 +41,12 @@ def dxf_file(tmp_path_factory):
     return p
 
 
-def test_part_from_dxf_drawing_and_tolerances(page, server, dxf_file, shots, request):
+def test_part_from_dxf_drawing_and_tolerances(page, server, dxf_file, shots):
     sign_in(page, server)
     page.click("#nav a[data-view=parts]")
+    # as a person would: the list is there before the form is sent (a DXF post racing the
+    # list's GET on a cold server stalls SQLite for 30 s: see the report of issue 7)
+    page.wait_for_selector("[data-testid=parts] table, [data-testid=parts] p")
     page.fill("[data-testid=part-name]", "small-part-ui")
     page.set_input_files("[data-testid=part-dxf]", str(dxf_file))
     page.click("[data-testid=create-part]")
@@ -73,7 +76,27 @@ def test_part_from_dxf_drawing_and_tolerances(page, server, dxf_file, shots, req
     d = after["program"]["dimensions"][diam]
     assert (d["name"], d["tol_lower"], d["tol_upper"]) == ("hole_A", -0.03, 0.04)
     assert after["version"] == part["version"] + 1
-    request.config.cache.set("sheetgauge/browser_part_id", part_id)
+
+    # a new dimension: a wrong reference is refused with the server's reason, a right one
+    # is saved with its nominal computed from the drawing
+    page.wait_for_selector("[data-testid=part-dim][data-name=hole_A]")
+    page.click("[data-testid=add-dim]")
+    new = page.locator("[data-testid=part-dim]").last
+    new.locator("input[data-key=name]").fill("width_check")
+    new.locator("select[data-key=kind]").select_option("line_distance")
+    new.locator("input[data-key=refs]").fill("E1, E9")
+    page.click("[data-testid=save-part]")
+    err = page.wait_for_selector("[data-testid=error]")
+    assert "Not saved" in err.inner_text() and "E9" in err.inner_text()
+    new.locator("input[data-key=refs]").fill("E1, E3")
+    page.click("[data-testid=save-part]")
+    page.wait_for_selector("[data-testid=part-dim][data-name=width_check]")
+    with server.client() as c:
+        final = c.get(f"/parts/{part_id}").json()
+    added = next(d for d in final["program"]["dimensions"] if d["name"] == "width_check")
+    assert added["refs"] == ["E1", "E3"] and abs(added["nominal"] - 40.0) < 1e-9
+    assert final["version"] == after["version"] + 1
+    shots(page, "parts-dimension-added")
 
 
 @pytest.fixture(scope="module")

@@ -126,18 +126,34 @@ async function renderPart(root, id, session) {
   const defHi = h('input', { type: 'number', step: '0.001', value: defTol.upper ?? defTol.tol_upper ?? 0.05, disabled: !admin });
   const msg = h('div');
   const tbody = h('tbody');
-  const rowFor = (d, i) => {
+  const KINDS = ['diameter', 'center_distance', 'line_distance'];
+  const rowFor = (d) => {
     const inp = (key, type = 'number') => {
-      const el = h('input', { type, step: '0.001', value: d[key] ?? '', disabled: !admin || (type === 'number' && key === 'nominal' && d.nominal_from_drawing), 'data-key': key });
+      const el = h('input', { type, step: '0.001', value: d[key] ?? '', disabled: !admin, 'data-key': key, placeholder: key === 'nominal' ? 'from drawing' : '' });
       el.addEventListener('input', () => { d[key] = type === 'number' ? (el.value === '' ? null : Number(el.value)) : el.value; });
       return el;
     };
-    return h('tr', { 'data-testid': 'part-dim', 'data-index': i },
-      h('td', inp('name', 'text')), h('td', d.kind || d.type || '—'),
-      h('td', (d.features || d.feature_ids || d.refs || []).join(', ') || '—'),
-      h('td', inp('nominal')), h('td', inp('tol_lower')), h('td', inp('tol_upper')));
+    let kindCell = d.kind || d.type || '—';
+    let refsCell = (d.refs || d.features || d.feature_ids || []).join(', ') || '—';
+    if (d._new) {
+      // a new dimension: its kind and the features it joins (hole names, named edges E1…)
+      const k = h('select', { 'data-key': 'kind' }, KINDS.map((x) => h('option', { value: x, selected: x === d.kind }, x)));
+      k.addEventListener('change', () => { d.kind = k.value; });
+      const r = h('input', { type: 'text', value: (d.refs || []).join(', '), placeholder: 'e.g. H1 or E1, E3', 'data-key': 'refs' });
+      r.addEventListener('input', () => { d.refs = r.value.split(/[\s,]+/).filter(Boolean); });
+      kindCell = k; refsCell = r;
+    }
+    const del = admin ? h('button.linkish', { type: 'button', title: 'remove this dimension', 'data-testid': 'remove-dim', onclick: () => { dims.splice(dims.indexOf(d), 1); redraw(); } }, '×') : null;
+    return h('tr', { 'data-testid': 'part-dim', 'data-name': d.name || '' },
+      h('td', inp('name', 'text')), h('td', kindCell), h('td', refsCell),
+      h('td', inp('nominal')), h('td', inp('tol_lower')), h('td', inp('tol_upper')), h('td', del));
   };
-  dims.forEach((d, i) => tbody.append(rowFor(d, i)));
+  const redraw = () => { clear(tbody); dims.forEach((d) => tbody.append(rowFor(d))); };
+  redraw();
+  const add = admin ? h('button', {
+    type: 'button', 'data-testid': 'add-dim',
+    onclick: () => { dims.push({ _new: true, name: `D${dims.length + 1}`, kind: 'line_distance', refs: [], nominal: null, tol_lower: Number(defLo.value), tol_upper: Number(defHi.value) }); redraw(); },
+  }, '+ Add dimension') : null;
   const save = h('button.primary', { type: 'button', 'data-testid': 'save-part', disabled: !admin }, 'Save (new version)');
   save.addEventListener('click', async () => {
     clear(msg);
@@ -151,10 +167,12 @@ async function renderPart(root, id, session) {
     }
     save.disabled = true;
     try {
-      const body = { name: part.name, dimensions: dims, default_tolerance: { lower: Number(defLo.value), upper: Number(defHi.value) } };
+      const clean = dims.map(({ _new, ...d }) => d);
+      const body = { name: part.name, dimensions: clean, default_tolerance: { lower: Number(defLo.value), upper: Number(defHi.value) } };
       const p = await api(`/parts/${encodeURIComponent(id)}`, { method: 'PUT', json: body });
       banner(`Saved ${p.name}${p.version ? ` v${p.version}` : ''}.`, 'info');
       if (p.id !== undefined && String(p.id) !== String(id)) location.hash = `#/parts/${encodeURIComponent(p.id)}`;
+      else render(root, [id], null, session);  // show what the server made of it (computed nominals)
     } catch (err) { msg.append(errorBox(err, 'Not saved')); } finally { save.disabled = false; }
   });
   const del = admin ? h('button.bad', {
@@ -171,9 +189,9 @@ async function renderPart(root, id, session) {
       h('div.card', h('h3', 'Nominal drawing (plane frame, mm)'), drawing(prog),
         h('p.muted', `thickness ${prog.thickness_mm !== undefined ? `${num(prog.thickness_mm, 2)} mm` : '—'} · created ${fmtTime(part.created_at)}`)),
       h('div.card', h('h3', 'Dimensions and tolerances'),
-        h('p.muted', 'Tolerances are signed deviations from the nominal (mm): e.g. −0.05 / +0.05.'),
+        h('p.muted', 'Tolerances are signed deviations from the nominal (mm): e.g. −0.05 / +0.05. A blank nominal is taken from the drawing.'),
         h('div.row', field('default tol −', defLo), field('default tol +', defHi)),
-        h('table.grid.edit', h('thead', h('tr', ['name', 'kind', 'features', 'nominal', 'tol −', 'tol +'].map((x) => h('th', x)))), tbody),
-        h('div.row', save, del), msg)));
+        h('table.grid.edit', h('thead', h('tr', ['name', 'kind', 'features', 'nominal', 'tol −', 'tol +', ''].map((x) => h('th', x)))), tbody),
+        h('div.row', add, save, del), msg)));
   return null;
 }
