@@ -301,6 +301,7 @@ def bench_random_edges(n_edges=60, noises=(0.0, 1.0, 2.0, 5.0), sigma=1.0, seed=
         bounds = []
         pbounds = []
         ks = []
+        per_pool, pooled_pool = [], []
         nrng = np.random.default_rng(100 + int(noise * 10))
         for (ang, _off), (img, p0, n) in zip(cfg, imgs):
             im = img + nrng.normal(0, noise, img.shape) if noise else img
@@ -313,6 +314,12 @@ def bench_random_edges(n_edges=60, noises=(0.0, 1.0, 2.0, 5.0), sigma=1.0, seed=
                 pooled[ref].append(d.mean() if len(d) else np.nan)
                 if ref == "erf":
                     ks.append(len(d))
+            ep = E.detect_edges(im, pool_levels=True)
+            sel = np.hypot(*(ep.xy - 31.5).T) < 24
+            d = (ep.xy[sel] - p0) @ n
+            d = d[np.abs(d) < 1.0]
+            per_pool.append(d)
+            pooled_pool.append(d.mean() if len(d) else np.nan)
             if noise:
                 bounds.append(row_bound(math.radians(ang), sigma, contrast, noise))
                 pbounds.append(line_image_bound(p0, n, sigma, contrast, noise, (31.5, 31.5), 24.0))
@@ -332,9 +339,12 @@ def bench_random_edges(n_edges=60, noises=(0.0, 1.0, 2.0, 5.0), sigma=1.0, seed=
             f"{prms['erf']:.4f}",
             f"{b_pool:.4f}" if noise else "0",
             f"{prms['erf'] / b_pool:.2f}" if noise else "-",
+            f"{np.sqrt(np.mean(np.concatenate(per_pool) ** 2)):.4f} / "
+            f"{np.sqrt(np.nanmean(np.square(pooled_pool))):.4f}",
         ])
     head = ["noise (grey)", *(f"{r} RMS" for r in REFINERS), "erf bias", "CRLB row", "erf / CRLB",
-            "erf pooled RMS", "CRLB pooled (image)", "pooled / CRLB"]
+            "erf pooled RMS", "CRLB pooled (image)", "pooled / CRLB",
+            "erf pool_levels=True: point / pooled RMS"]
     text = (
         f"{n_edges} straight edges, random normal angle (0-360 deg) and sub-pixel offset, grey 20 | 230, "
         f"Gaussian PSF sigma {sigma} px + pixel box, 64x64 float images "
@@ -343,7 +353,8 @@ def bench_random_edges(n_edges=60, noises=(0.0, 1.0, 2.0, 5.0), sigma=1.0, seed=
         f"point (within 24 px of the centre) to the true line. Pooled = mean over the ~{summary[noises[0]][4]:.0f} "
         f"points of each edge (one per row / column crossing). CRLB row = one-row bound (levels known) for "
         f"that angle, RMS over phases and edges; CRLB pooled = bound of the edge offset from every pixel "
-        f"along the used chord (levels known).\n\n" + md_table(head, rows_out)
+        f"along the used chord (levels known). The last column is the option that pools the grey levels "
+        f"and blur over neighbouring points: lower per-point noise, no gain for the edge as a whole.\n\n" + md_table(head, rows_out)
     )
     return text, summary
 

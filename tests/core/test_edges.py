@@ -303,3 +303,22 @@ def test_narrow_slot_edges_are_not_pulled_by_the_other_side(width, offset, dark_
     assert abs(np.mean(xr) - (c + width / 2)) < 0.02
     assert np.abs(xl - (c - width / 2)).max() < 0.03
     assert np.abs(xr - (c + width / 2)).max() < 0.03
+
+
+def test_pooled_levels_lower_the_per_point_noise_without_bias():
+    d_free = _edge_errors("erf", noise=3.0, n_img=12, seed=31)
+    rng = np.random.default_rng(31)
+    errs = []
+    for _ in range(12):  # the same images as _edge_errors(seed=31)
+        ang = rng.uniform(0, 2 * np.pi)
+        pt = np.array([24.0, 24.0]) + rng.uniform(-0.5, 0.5, 2)
+        img, n = render_edge((48, 48), ang, pt, 1.0)
+        img = img + rng.normal(0, 3.0, img.shape)
+        ep = detect_edges(img, pool_levels=True)
+        near = np.hypot(ep.xy[:, 0] - 24, ep.xy[:, 1] - 24) < 12
+        errs.append((ep.xy[near] - pt) @ n)
+    d_pool = np.concatenate(errs)
+    assert len(d_pool) == len(d_free)
+    # measured on random edges: 1.30x -> 1.15x the known-level bound
+    assert np.sqrt(np.mean(d_pool**2)) < 0.95 * np.sqrt(np.mean(d_free**2))
+    assert abs(d_pool.mean()) < 0.01

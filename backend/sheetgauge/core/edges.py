@@ -338,13 +338,15 @@ def sample_profiles(image: np.ndarray, xy: np.ndarray, normals: np.ndarray,
 class ProfileFit:
     """One refiner's result on N profiles: edge offset ``t`` along the sampling
     direction (in samples), grey ``contrast``, blur ``sigma`` (in samples), RMS
-    ``residual`` (grey) and ``ok`` (the fit converged to an edge inside the window)."""
+    ``residual`` (grey), ``ok`` (the fit converged to an edge inside the window) and,
+    for the erf, the dark ``level``."""
 
     t: np.ndarray
     contrast: np.ndarray
     sigma: np.ndarray
     residual: np.ndarray
     ok: np.ndarray
+    level: np.ndarray | None = None  # the dark grey level (erf only)
 
 
 def _moment_step(PT: np.ndarray, u: np.ndarray):
@@ -581,7 +583,7 @@ def _refine_erf(P: np.ndarray, u: np.ndarray, iters: int = 2, step: np.ndarray |
     a = _fit_erf(P[~curved], u, iters, c[~curved], None, blur, noise)
     b = _curved_fit(P[curved], u, iters, c[curved], kappa[curved], blur, noise)
     out = {}
-    for name in ("t", "contrast", "sigma", "residual", "ok"):
+    for name in ("t", "contrast", "sigma", "residual", "ok", "level"):
         arr = np.empty(N, dtype=getattr(a, name).dtype)
         arr[~curved] = getattr(a, name)
         arr[curved] = getattr(b, name)
@@ -651,7 +653,7 @@ def _curved_fit(P, u, iters, c, kappa, blur, noise=0.0) -> ProfileFit:
     ke = kappa[tight] * e
     k0 = kappa[tight] / (1.0 - np.clip(ke, -0.5, 0.5))
     g = _fit_erf(P[tight], u, iters, c[tight], k0, blur, noise)
-    out = {name: getattr(f, name).copy() for name in ("t", "contrast", "sigma", "residual", "ok")}
+    out = {name: getattr(f, name).copy() for name in ("t", "contrast", "sigma", "residual", "ok", "level")}
     for name in out:
         out[name][tight] = getattr(g, name)
     return ProfileFit(**out)
@@ -659,7 +661,8 @@ def _curved_fit(P, u, iters, c, kappa, blur, noise=0.0) -> ProfileFit:
 
 def _fit_erf(P: np.ndarray, u: np.ndarray, iters: int = 2, step: np.ndarray | None = None,
              kappa: np.ndarray | None = None, blur: np.ndarray | None = None,
-             noise: float = 0.0) -> ProfileFit:
+             noise: float = 0.0, levels: tuple | None = None,
+             t_start: np.ndarray | None = None) -> ProfileFit:
     """ML fit of ``A + B Phi(d_k(t) / s)``: Gauss–Newton over (A, B, t, s), batched.
 
     ``d_k(t)`` is the signed distance (bright side positive) of sample ``k``, at
@@ -698,6 +701,11 @@ def _fit_erf(P: np.ndarray, u: np.ndarray, iters: int = 2, step: np.ndarray | No
     s = np.clip(np.nan_to_num(s, nan=1.0, posinf=10.0), 0.3, 10.0)
     if blur is not None:  # blur known (e.g. pooled over the image): fit A, B, t only
         s = np.broadcast_to(np.asarray(blur, np.float64), (N,)).astype(np.float64)
+    if levels is not None:  # grey levels and blur known (pooled along the edge): t only
+        A = np.asarray(levels[0], np.float64).copy()
+        B = np.asarray(levels[1], np.float64).copy()
+    if t_start is not None:
+        t = np.asarray(t_start, np.float64).copy()
     uu = u.astype(f32)[:, None]
     cc = c.astype(f32)[None, :]
     if curved:
@@ -740,7 +748,10 @@ def _fit_erf(P: np.ndarray, u: np.ndarray, iters: int = 2, step: np.ndarray | No
             m01, m02, m03 = sum0(Phi), -sum0(J2), -sum0(J3)
             m11, m12, m13 = sum0(Phi * Phi), -sum0(Phi * J2), -sum0(Phi * J3)
             m22, m23, m33 = sum0(J2 * J2), sum0(J2 * J3), sum0(J3 * J3)
-            if blur is None:
+            if levels is not None:
+                dA = dB = ds = 0.0
+                dt = -sum0(J2 * r) / np.maximum(m22, 1e-30)
+            elif blur is None:
                 Mfull = [[s00, m01, m02, m03], [m01, m11, m12, m13],
                          [m02, m12, m22, m23], [m03, m13, m23, m33]]
                 rhs = [sum0(r), sum0(Phi * r), -sum0(J2 * r), -sum0(J3 * r)]
@@ -760,7 +771,62 @@ def _fit_erf(P: np.ndarray, u: np.ndarray, iters: int = 2, step: np.ndarray | No
     ok = np.isfinite(t) & (B > 0) & (t > u[0]) & (t < u[-1])
     # s is along the normal; report it in sampling-direction units like the other
     # refiners (the caller multiplies by c)
-    return ProfileFit(t, B, s / c, res, ok)
+    return ProfileFit(t, B, s / c, res, ok, A)
+
+
+_POOL_K = 9  # neighbours (self included) for the pooled grey levels and blur
+
+
+def _pooled_refit(P, u, fit, pts, normals, c, kappa, noise) -> ProfileFit:
+    """Second erf fit with the grey levels and blur pooled along the edge: t only.
+
+    The dark level ``A``, the step ``B`` and the blur ``s`` vary slowly along an edge,
+    while each row estimates them with the noise of 11 samples; estimating them costs
+    the position ~1.2-1.5x in RMS (the Cramér–Rao bound with free levels).  Their
+    median over the ``_POOL_K`` nearest points of the *same* edge (normal within 25
+    deg, less than 0.75 px off the line through the point along its normal, within 4
+    px) replaces them, and ``t`` alone is refitted.  Points with fewer than 4 such
+    neighbours keep their free fit.  Curvature is carried onto the edge as in the
+    curved refit.
+    """
+    from scipy.spatial import cKDTree
+
+    N = len(pts)
+    okp = np.flatnonzero(fit.ok & np.isfinite(pts).all(axis=1))
+    if len(okp) < _POOL_K:
+        return fit
+    tree = cKDTree(pts[okp])
+    dist, nb = tree.query(pts, k=_POOL_K, distance_upper_bound=4.0)
+    valid = nb < len(okp)
+    j = okp[np.where(valid, nb, 0)]
+    same = valid & ((normals[j] * normals[:, None, :]).sum(axis=2) > 0.9)
+    off = np.abs(((pts[j] - pts[:, None, :]) * normals[:, None, :]).sum(axis=2))
+    same &= off < 0.75
+    n_same = same.sum(axis=1)
+    use = np.flatnonzero((n_same >= 4) & fit.ok)
+    if len(use) == 0:
+        return fit
+    s_n = fit.sigma * c  # blur along the normal
+
+    def pooled(v):
+        vals = np.where(same[use], v[j[use]], np.nan)
+        return np.nanmedian(vals, axis=1)
+
+    A = pooled(fit.level)
+    Bp = pooled(fit.contrast)
+    sp = pooled(s_n)
+    k0 = None
+    if kappa is not None:
+        e = -fit.t[use] * c[use]
+        ku = np.nan_to_num(kappa[use])
+        k0 = ku / (1.0 - np.clip(ku * e, -0.5, 0.5))
+    g = _fit_erf(P[use], u, 2, c[use], k0, sp, noise, levels=(A, Bp), t_start=fit.t[use])
+    out = {name: getattr(fit, name).copy() for name in ("t", "contrast", "sigma", "residual", "ok", "level")}
+    good = g.ok & (np.abs(g.t - fit.t[use]) < 1.0)
+    sel = use[good]
+    out["t"][sel] = g.t[good]
+    out["residual"][sel] = g.residual[good]
+    return ProfileFit(**out)
 
 
 _REFINER_FUNCS = {
@@ -794,7 +860,7 @@ def _float_image(img: np.ndarray) -> np.ndarray:
 def refine_edges(image: np.ndarray, coarse_xy: np.ndarray, normals: np.ndarray,
                  refiner: str = DEFAULT_REFINER, *, half_width: int | None = None,
                  drop_failed: bool = True, sampling: str = "axis",
-                 blur_px: float | None = None) -> EdgePoints:
+                 blur_px: float | None = None, pool_levels: bool = False) -> EdgePoints:
     """Refine given coarse points along given normals (dark -> bright) to sub-pixel.
 
     Parameters
@@ -809,6 +875,8 @@ def refine_edges(image: np.ndarray, coarse_xy: np.ndarray, normals: np.ndarray,
     sampling : ``"axis"`` (default; the row / column through ``round(coarse_xy)``
         nearest the normal, raw pixels) or ``"normal"`` (bilinear, from ``coarse_xy``).
     blur_px : erf only: fit with this known blur instead of a free one.
+    pool_levels : erf only: grey levels and blur pooled over neighbouring points (see
+        :func:`detect_edges`).
 
     Returns
     -------
@@ -833,7 +901,7 @@ def refine_edges(image: np.ndarray, coarse_xy: np.ndarray, normals: np.ndarray,
         _, _, kap, _ = _gradients(imgf, pix[inside])
         kappa[inside] = kap
     return _refine(imgf, xy, nrm, pix, np.full(len(xy), -1, np.int32), kappa, refiner,
-                   half_width, drop_failed, sampling, False, blur_px)
+                   half_width, drop_failed, sampling, False, blur_px, pool_levels)
 
 
 def axis_profiles(imgf: np.ndarray, pix: np.ndarray, normals: np.ndarray, R: int):
@@ -884,7 +952,7 @@ def _unique_crossings(key: np.ndarray, pos: np.ndarray, t_abs: np.ndarray) -> np
 
 
 def _refine(imgf, xy, nrm, pix, chain, kappa, refiner, half_width, drop_failed,
-            sampling="axis", unique=False, blur_px=None) -> EdgePoints:
+            sampling="axis", unique=False, blur_px=None, pool_levels=False) -> EdgePoints:
     R = _HALF[refiner] if half_width is None else int(half_width)
     offsets = np.arange(-R, R + 1, dtype=np.float64)
     h, w = imgf.shape
@@ -903,7 +971,11 @@ def _refine(imgf, xy, nrm, pix, chain, kappa, refiner, half_width, drop_failed,
     else:
         raise EdgeError(f"unknown sampling {sampling!r}; choose one of {SAMPLINGS}")
     if refiner == "erf":
-        fit = _refine_erf(P, offsets, step=step, kappa=ks, blur=blur_px, noise=noise_sigma(imgf))
+        noise = noise_sigma(imgf)
+        fit = _refine_erf(P, offsets, step=step, kappa=ks, blur=blur_px, noise=noise)
+        if pool_levels:
+            first = base + fit.t[:, None] * direction
+            fit = _pooled_refit(P, offsets, fit, first, ns, step, ks, noise)
     else:
         fit = _REFINER_FUNCS[refiner](P, offsets)
     # t is along `direction`; its distance along the normal is t * step.
@@ -947,7 +1019,7 @@ def detect_edges(image: np.ndarray, *, refiner: str = DEFAULT_REFINER,
                  canny_low: float | None = None, canny_high: float | None = None,
                  roi: tuple[int, int, int, int] | None = None, half_width: int | None = None,
                  chains: bool = False, sampling: str = "axis", unique: bool = True,
-                 blur_px: float | None = None) -> EdgePoints:
+                 blur_px: float | None = None, pool_levels: bool = False) -> EdgePoints:
     """Canny + sub-pixel refinement of every edge pixel (module docstring).
 
     Parameters
@@ -968,6 +1040,13 @@ def detect_edges(image: np.ndarray, *, refiner: str = DEFAULT_REFINER,
     blur_px : erf refiner only: a known edge blur (sigma along the normal, px, e.g. the
         median ``sigma_px`` of a previous pass) to fit with instead of a free one; helps
         only at very low signal-to-noise (measured in the benchmark's notes).
+    pool_levels : erf refiner only: refit each point's position with the grey levels
+        and blur pooled over its neighbours on the same edge (:func:`_pooled_refit`):
+        per-point RMS ~1.15x the known-level Cramér–Rao bound instead of ~1.3x, at
+        about twice the cost.  Off by default: it does not improve what is fitted to
+        many points (lines, circles: the pooled levels make neighbouring errors
+        correlated, so a fit gains nothing; measured in the benchmark), and two edges
+        of the same polarity are kept apart only down to ~0.75 px.
     """
     img = _as_gray(image)
     if refiner not in _REFINER_FUNCS:
@@ -1011,7 +1090,7 @@ def detect_edges(image: np.ndarray, *, refiner: str = DEFAULT_REFINER,
     nrm, mag, kappa, good = _gradients(imgf, pix)
     pix, nrm, kappa, chain = pix[good], nrm[good], kappa[good], chain[good]
     ep = _refine(imgf, pix.astype(np.float64), nrm, pix, chain, kappa, refiner, R, True,
-                 sampling, unique, blur_px)
+                 sampling, unique, blur_px, pool_levels)
     if ox or oy:
         off = np.array([ox, oy])
         ep = EdgePoints(ep.xy + off, ep.normal, ep.contrast, ep.residual, ep.sigma_px,
