@@ -209,11 +209,11 @@ def _otsu_levels(sample: np.ndarray) -> tuple[float, float, float]:
 
 
 def noise_sigma(image: np.ndarray) -> float:
-    """Robust grey-noise sigma (input units) from horizontal pixel differences on ~64
+    """Robust grey-noise sigma (input units) from horizontal pixel differences on ~32
     rows: ``median |I(x+1) - I(x)| / (0.6745 sqrt 2)``; edges are too few to move the
     median.  0 for a noise-free image."""
     img = np.asarray(image)
-    rows = img[:: max(1, img.shape[0] // 64)].astype(np.float64)
+    rows = img[:: max(1, img.shape[0] // 32)].astype(np.float32)
     d = np.abs(np.diff(rows, axis=1)).ravel()
     return float(np.median(d)) / (0.6745 * np.sqrt(2.0))
 
