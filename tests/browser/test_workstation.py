@@ -150,6 +150,21 @@ def test_calibration_from_simulated_targets(page, server, sim_images, shots):
     shots(page, "calibration-list")
 
 
+def test_target_detection_check(page, server, sim_images, shots):
+    sign_in(page, server)
+    page.goto(f"{server.url}/#/calibration")
+    page.set_input_files("[data-testid=detect-image]", str(sim_images["plane"]))
+    page.click("text=Detect")
+    page.wait_for_selector("[data-testid=detect-count]", timeout=60_000)
+    with server.client() as c, open(sim_images["plane"], "rb") as f:
+        api = c.post("/targets/detect", files={"image": ("flat.png", f, "image/png")}, data={"kind": "circles"}).json()
+    n = len(api["targets"])
+    assert n == GRID["rows"] * GRID["cols"]
+    assert page.inner_text("[data-testid=detect-count]") == f"{n} circles found"
+    page.wait_for_timeout(500)
+    shots(page, "calibration-detect")
+
+
 # ------------------------------------------------------------------ operator
 def test_operator_measures_simulated_part(page, server, sim_images, shots, active_calibration):
     key = server.make_key("operator-ui", "operator")
