@@ -43,7 +43,9 @@ async function errorFromResponse(res) {
     message = text.slice(0, 300).replace(/<[^>]+>/g, ' ').trim();
   }
   const head = STATUS_TEXT[res.status] || `HTTP ${res.status}`;
-  return new ApiError(res.status, code, message ? `${head}: ${message}` : `${head} (HTTP ${res.status}).`);
+  const err = new ApiError(res.status, code, message ? `${head}: ${message}` : `${head} (HTTP ${res.status}).`);
+  err.detail = message; // the server's own words
+  return err;
 }
 
 /**

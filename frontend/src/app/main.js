@@ -68,7 +68,7 @@ function renderSignIn(message) {
         location.hash = `#/${first ? first.path : 'history'}`;
         route();
       } catch (err) {
-        clear(msg, errorBox(err.status === 401 ? new Error(`Sign-in failed: this API key is not valid. ${err.message}`) : err));
+        clear(msg, errorBox(err.status === 401 ? new Error(`Sign-in failed: the server did not accept this API key${err.detail ? ` (${err.detail})` : ''}. Check it and try again.`) : err));
       } finally { btn.disabled = false; }
     },
   },
