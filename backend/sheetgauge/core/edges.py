@@ -222,7 +222,8 @@ def _noise_sigma8(img8: np.ndarray) -> float:
     """Robust grey-noise sigma of an 8-bit image from horizontal pixel differences."""
     rows = img8[:: max(1, img8.shape[0] // 64)].astype(np.int16)
     d = np.abs(np.diff(rows, axis=1)).ravel()
-    med = float(np.median(d))
+    cum = np.cumsum(np.bincount(d, minlength=256))  # median of small integers, O(n)
+    med = float(np.searchsorted(cum, 0.5 * d.size))
     return max(med / (0.6745 * np.sqrt(2.0)), 0.5)
 
 
@@ -280,6 +281,22 @@ _KXY = np.outer(_D5, _D5)
 _KXY = _KXY / (_KXY * _X5 * _Y5).sum()
 
 
+def _small_matmul(P: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """``P @ M`` for a tall P (N, K) and a small M (K, J), as K*J vector operations.
+
+    BLAS is avoided on purpose: OpenBLAS threads for these shapes cost ~0.1 ms on an
+    idle machine but 6-8 ms on a loaded one (measured), against ~1 ms for this."""
+    PT = np.ascontiguousarray(P.T)
+    out = np.empty((M.shape[1], P.shape[0]), dtype=np.result_type(P, M))
+    for j in range(M.shape[1]):
+        acc = PT[0] * M[0, j]
+        for k in range(1, M.shape[0]):
+            if M[k, j] != 0.0:
+                acc = acc + PT[k] * M[k, j]
+        out[j] = acc
+    return out.T
+
+
 def _gather_patches(imgf: np.ndarray, pix: np.ndarray, half: int) -> np.ndarray:
     """(N, 2h+1, 2h+1) patches around integer pixels (caller ensures they fit)."""
     w = imgf.shape[1]
@@ -294,7 +311,7 @@ def _gradients(imgf: np.ndarray, pix: np.ndarray):
     integer pixels, from 5x5 stencils."""
     p = _gather_patches(imgf, pix, 2).reshape(len(pix), 25)
     k = np.stack([_KX.ravel(), _KX.T.ravel(), _KXX.ravel(), _KXX.T.ravel(), _KXY.ravel()], axis=1)
-    gx, gy, gxx, gyy, gxy = (p @ k).T
+    gx, gy, gxx, gyy, gxy = _small_matmul(p, k).T
     mag = np.hypot(gx, gy)
     good = mag > 0
     safe = np.where(good, mag, 1.0)
@@ -393,11 +410,11 @@ def _sigma_from_slope(P, u, t, contrast):
 def _refine_cubic(P: np.ndarray, u: np.ndarray) -> ProfileFit:
     """Paper 000, sec. 2.2, eq. 4: LSQ cubic, edge at the inflection -b / (3a)."""
     V = np.vander(u, 4)  # columns u^3, u^2, u, 1
-    coef = P @ np.linalg.pinv(V).T  # (N, 4) = a, b, c, d
+    coef = _small_matmul(P, np.linalg.pinv(V).T)  # (N, 4) = a, b, c, d
     a, b, c, d = coef.T
     with np.errstate(divide="ignore", invalid="ignore"):
         t = -b / (3.0 * a)
-    fit = coef @ V.T
+    fit = _small_matmul(coef, V.T)
     res = np.sqrt(np.mean((P - fit) ** 2, axis=1))
     contrast = P[:, -2:].mean(axis=1) - P[:, :2].mean(axis=1)
     slope = 3 * a * t**2 + 2 * b * t + c
@@ -423,7 +440,7 @@ def _refine_spline(P: np.ndarray, u: np.ndarray) -> ProfileFit:
     derivative (linear between knots) in the steepest interval."""
     K = P.shape[1]
     h = u[1] - u[0]
-    M = P @ _natural_spline_matrix(K, h).T  # (N, K)
+    M = _small_matmul(P, _natural_spline_matrix(K, h).T)  # (N, K)
     d = np.diff(P, axis=1)  # interval slopes
     # candidate zero crossings, + to -, per interval
     m0, m1 = M[:, :-1], M[:, 1:]
