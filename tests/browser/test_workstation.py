@@ -479,3 +479,29 @@ def test_server_failures_give_readable_messages(page, server, px_measurement):
     assert "You were signed out" in err.inner_text()
     assert page.is_visible("[data-testid=api-key]")
     assert page.evaluate("sessionStorage.length") == 0
+
+
+def test_tolerance_states_and_limits(page, server):
+    """pass / near the limit (more than 80 % of the half band used) / fail / missing, with
+    tol_lower signed or as a magnitude (the service reads both as below the nominal)."""
+    page.goto(server.url + "/")
+    got = page.evaluate(
+        """async () => { const u = await import('/app/ui.js');
+        const d = (value, extra = {}) => ({ name: 'x', value, nominal: 10, tol_lower: -0.05, tol_upper: 0.05, pass: true, ...extra });
+        return {
+          centre: u.toleranceState(d(10.0)), inside: u.toleranceState(d(10.039)), near_hi: u.toleranceState(d(10.041)),
+          near_lo: u.toleranceState(d(9.955)), over: u.toleranceState(d(10.051, { pass: false })),
+          server_fail: u.toleranceState(d(10.0, { pass: false })), missing: u.toleranceState(d(null, { pass: false })),
+          status_missing: u.toleranceState(d(10.0, { status: 'missing', pass: false })),
+          no_program: u.toleranceState({ name: 'x', value: 3, nominal: null, tol_lower: null, tol_upper: null, pass: null }),
+          limits_signed: u.limitsOf(d(10)), limits_magnitude: u.limitsOf(d(10, { tol_lower: 0.05 })),
+          tol_sym: u.fmtTol(d(10)), tol_asym: u.fmtTol(d(10, { tol_lower: -0.02, tol_upper: 0.04 })),
+        }; }"""
+    )
+    assert got["centre"] == "pass" and got["inside"] == "pass"
+    assert got["near_hi"] == "near" and got["near_lo"] == "near"
+    assert got["over"] == "fail" and got["server_fail"] == "fail"
+    assert got["missing"] == "missing" and got["status_missing"] == "missing"
+    assert got["no_program"] == "none"
+    assert got["limits_signed"] == pytest.approx([9.95, 10.05]) and got["limits_magnitude"] == pytest.approx([9.95, 10.05])
+    assert got["tol_sym"] == "±0.050" and got["tol_asym"] == "−0.020/+0.040"

@@ -94,7 +94,8 @@ export function toleranceState(d) {
   const lim = limitsOf(d);
   if (!lim) return d.pass === true ? 'pass' : 'none';
   const [lo, hi] = lim;
-  if (d.value < lo || d.value > hi) return 'fail';
+  // the server's pass/fail is the verdict; the limits only tell how close to them it is
+  if (d.pass !== true && (d.value < lo || d.value > hi)) return 'fail';
   const mid = (lo + hi) / 2;
   const half = (hi - lo) / 2;
   if (half > 0 && Math.abs(d.value - mid) > NEAR_LIMIT_SHARE * half) return 'near';
