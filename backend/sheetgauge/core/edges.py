@@ -213,9 +213,14 @@ def noise_sigma(image: np.ndarray) -> float:
     rows: ``median |I(x+1) - I(x)| / (0.6745 sqrt 2)``; edges are too few to move the
     median.  0 for a noise-free image."""
     img = np.asarray(image)
-    rows = img[:: max(1, img.shape[0] // 32)].astype(np.float32)
-    d = np.abs(np.diff(rows, axis=1)).ravel()
-    return float(np.median(d)) / (0.6745 * np.sqrt(2.0))
+    rows = img[:: max(1, img.shape[0] // 32)]
+    if img.dtype in (np.uint8, np.uint16):  # integer differences: O(n) median by counting
+        d = np.abs(np.diff(rows.astype(np.int32), axis=1)).ravel()
+        cum = np.cumsum(np.bincount(d))
+        med = float(np.searchsorted(cum, 0.5 * d.size))
+    else:
+        med = float(np.median(np.abs(np.diff(rows.astype(np.float32), axis=1))))
+    return med / (0.6745 * np.sqrt(2.0))
 
 
 def _noise_sigma8(img8: np.ndarray) -> float:
