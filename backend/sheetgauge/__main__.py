@@ -70,6 +70,7 @@ def cmd_run(_args) -> int:
     import uvicorn
 
     from sheetgauge.api.app import create_app
+    from sheetgauge.store import audit
     from sheetgauge.store.db import make_engine, make_sessionmaker, session_scope
     from sheetgauge.store.keys import rotate_bootstrap_key
 
@@ -83,6 +84,10 @@ def cmd_run(_args) -> int:
         engine = make_engine(settings.resolved_database_url)
         with session_scope(make_sessionmaker(engine)) as s:
             new = rotate_bootstrap_key(s)
+            audit.record(
+                s, actor="sheetgauge run", actor_role=None, action="key.create", object_type="api_key",
+                object_id=new.record.id, details={"name": new.record.name, "role": "admin", "startup": True},
+            )
         engine.dispose()
         key_line = (
             f"admin API key: {new.key}\n"

@@ -367,7 +367,11 @@ def get_measurement_image(measurement_id: IdPath, state: State, _p: AnyRole) -> 
 
 
 def _display_png(state, sha: str, fmt: str) -> bytes:
-    return to_display_png(decode(state.images.get(sha, fmt), state.settings.max_pixels).grey)
+    try:
+        data = state.images.get(sha, fmt)
+    except OSError as exc:  # missing or corrupted file in the image store
+        raise ApiError(500, "image_store_error", f"the stored image {sha} cannot be read: {exc}") from None
+    return to_display_png(decode(data, state.settings.max_pixels).grey)
 
 
 @router.post("/measurements/{measurement_id}/review", response_model=MeasurementSchema, summary="QA review")
