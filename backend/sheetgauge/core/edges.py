@@ -89,7 +89,6 @@ from dataclasses import dataclass, fields
 
 import cv2
 import numpy as np
-from scipy.special import ndtr
 
 __all__ = [
     "DEFAULT_REFINER",
