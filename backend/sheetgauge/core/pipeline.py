@@ -215,6 +215,8 @@ def _gray(image) -> np.ndarray:
         raise MeasurementError(f"image too small to measure: {img.shape[1]}x{img.shape[0]}")
     if not (np.issubdtype(img.dtype, np.integer) or np.issubdtype(img.dtype, np.floating)):
         raise MeasurementError(f"unsupported pixel type {img.dtype}")
+    if img.dtype in (np.uint8, np.uint16, np.float32):
+        return img  # the edge fits read (and convert) only the pixels they use
     return img.astype(np.float32)
 
 
@@ -463,7 +465,7 @@ def measure_part(
         te = time.perf_counter()
         E = detect_edges(raw if raw.ndim == 2 else g, refiner=opt.edge_refiner)
         timings["edges"] = (time.perf_counter() - te) * 1e3
-        s_iso = _iso_refine(g, Q, mvec, level)
+        s_iso = _iso_refine(g.astype(np.float32), Q, mvec, level)
         ok = np.isfinite(s_iso) & ~border
         s_iso = np.where(ok, s_iso, 0.0)
         Qs = Q + s_iso[:, None] * mvec

@@ -470,7 +470,7 @@ def fit_edge_profiles(
     step: float = 0.7,
     lateral=(-0.5, 0.5),
     search: float = 1.6,
-    iters: int = 4,
+    iters: int = 3,
     wall_sample: int = 300,
     wall_search: tuple[int, int] = (8, 5),
 ) -> ProfileFit:
