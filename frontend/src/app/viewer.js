@@ -311,7 +311,7 @@ export class OverlayViewer {
         if (it !== this.hover && !(this.flash && this.flash.item === it)) continue;
         const at = cands[0]; x = ox + (at[0] + HALF) * s; y = oy + (at[1] + HALF) * s; rect = [x - w / 2, y - 9, x + w / 2, y + 9];
       }
-      if (rect[2] < -50 || rect[3] < -20 || rect[0] > W + 50 || rect[1] > H + 20) continue;
+      if (x < 0 || y < 0 || x > W || y > H) continue; // its anchor is off screen: no label
       if (rect[0] < 2) { x += 2 - rect[0]; rect = [2, rect[1], 2 + w, rect[3]]; }
       if (rect[2] > W - 2) { x -= rect[2] - (W - 2); rect = [W - 2 - w, rect[1], W - 2, rect[3]]; }
       placed.push(rect);

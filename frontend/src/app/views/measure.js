@@ -53,9 +53,9 @@ export async function render(root, segs, params, session) {
     if (errors.length) msg.append(errorBox(errors[0], 'Could not load the lists of parts and calibrations'));
   });
 
-  async function loadDevices() {
+  async function loadDevices(probe = false) {
     try {
-      const d = await api('/devices?probe=false');
+      const d = await api(`/devices?probe=${probe ? 'true' : 'false'}`);
       const st = d.station || {};
       clear(devs, h('div.muted', `Station ${st.name || '?'}${st.busy ? ' (busy)' : ''} · thickness from ${st.thickness_source || '?'}`),
         (d.devices || []).map((x) => h(`div.dev.dev-${x.last_error ? 'bad' : x.state === 'connected' ? 'ok' : 'off'}`, { 'data-device': x.name },
@@ -64,15 +64,17 @@ export async function render(root, segs, params, session) {
       clear(devs, h('div.muted', `Station devices: ${err.message}`));
     }
   }
-  loadDevices();
+  loadDevices(true);
 
   const show = async (rec) => {
     if (current) current.destroy();
     current = await renderMeasurement(out, rec);
   };
 
-  async function follow(rec, t0 = performance.now()) {
-    prog.el.hidden = false;
+  async function follow(rec, t0 = null) {
+    // t0: when the upload or capture began (null: a record opened by its URL)
+    prog.el.hidden = t0 === null && (rec.status === 'done' || rec.status === 'failed');
+    if (t0 === null) t0 = performance.now();
     prog.update(rec, 0);
     history.replaceState(null, '', `#/measure/${encodeURIComponent(rec.id)}`);
     if (rec.status !== 'done' && rec.status !== 'failed') {
