@@ -48,7 +48,9 @@ Refiners (``refiner=``)
     slots down to ~5 px read within 0.015 px per side; below ~4 px a slot never
     reaches its dark level and no single-edge fit can place its sides (large
     ``residual``).  Tightly curved edges (R < 20 px) get a second fit with their
-    curvature carried from the coarse pixel onto the edge.
+    curvature carried from the coarse pixel onto the edge, and below R = 10 px a third
+    with the grey levels and blur pooled over their neighbours (:func:`_pooled_refit`;
+    at R = 5 px the per-point RMS at 1 grey of noise drops from 0.025 to 0.011 px).
 ``"cubic"``
     Paper 000, sec. 2.2, eq. 4: least-squares cubic ``f(u) = a u^3 + b u^2 + c u + d``
     on the grey profile; the edge is its inflection ``f'' = 0``: ``u = -b / (3a)``.
@@ -796,9 +798,13 @@ def _fit_erf(P: np.ndarray, u: np.ndarray, iters: int = 2, step: np.ndarray | No
 
 
 _POOL_K = 9  # neighbours (self included) for the pooled grey levels and blur
+# 1/px (R < 10 px): always pool there; each row of a small disc sees a differently
+# distorted profile, and free levels/blur absorb it differently per angle (R 5 px:
+# per-point scatter 0.0195 -> 0.004 px noise-free, fitted centre 0.0029 -> 0.0008 px)
+_KAPPA_POOL = 0.1
 
 
-def _pooled_refit(P, u, fit, pts, normals, c, kappa, noise) -> ProfileFit:
+def _pooled_refit(P, u, fit, pts, normals, c, kappa, noise, only=None) -> ProfileFit:
     """Second erf fit with the grey levels and blur pooled along the edge: t only.
 
     The dark level ``A``, the step ``B`` and the blur ``s`` vary slowly along an edge,
@@ -824,7 +830,10 @@ def _pooled_refit(P, u, fit, pts, normals, c, kappa, noise) -> ProfileFit:
     off = np.abs(((pts[j] - pts[:, None, :]) * normals[:, None, :]).sum(axis=2))
     same &= off < 0.75
     n_same = same.sum(axis=1)
-    use = np.flatnonzero((n_same >= 4) & fit.ok)
+    use = (n_same >= 4) & fit.ok
+    if only is not None:
+        use &= only
+    use = np.flatnonzero(use)
     if len(use) == 0:
         return fit
     s_n = fit.sigma * c  # blur along the normal
@@ -994,9 +1003,11 @@ def _refine(imgf, xy, nrm, pix, chain, kappa, refiner, half_width, drop_failed,
     if refiner == "erf":
         noise = noise_sigma(imgf)
         fit = _refine_erf(P, offsets, step=step, kappa=ks, blur=blur_px, noise=noise)
-        if pool_levels:
+        tight = np.abs(np.nan_to_num(ks)) > _KAPPA_POOL
+        if pool_levels or tight.any():
             first = base + fit.t[:, None] * direction
-            fit = _pooled_refit(P, offsets, fit, first, ns, step, ks, noise)
+            fit = _pooled_refit(P, offsets, fit, first, ns, step, ks, noise,
+                                None if pool_levels else tight)
     else:
         fit = _REFINER_FUNCS[refiner](P, offsets)
     # t is along `direction`; its distance along the normal is t * step.
