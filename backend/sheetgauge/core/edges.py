@@ -818,28 +818,27 @@ def _pooled_refit(P, u, fit, pts, normals, c, kappa, noise, only=None) -> Profil
     """
     from scipy.spatial import cKDTree
 
-    N = len(pts)
-    okp = np.flatnonzero(fit.ok & np.isfinite(pts).all(axis=1))
-    if len(okp) < _POOL_K:
+    okmask = fit.ok & np.isfinite(pts).all(axis=1)
+    okp = np.flatnonzero(okmask)
+    cand = np.flatnonzero(okmask if only is None else okmask & only)
+    if len(okp) < _POOL_K or len(cand) == 0:
         return fit
     tree = cKDTree(pts[okp])
-    dist, nb = tree.query(pts, k=_POOL_K, distance_upper_bound=4.0)
+    _, nb = tree.query(pts[cand], k=_POOL_K, distance_upper_bound=4.0)  # only who needs it
     valid = nb < len(okp)
     j = okp[np.where(valid, nb, 0)]
-    same = valid & ((normals[j] * normals[:, None, :]).sum(axis=2) > 0.9)
-    off = np.abs(((pts[j] - pts[:, None, :]) * normals[:, None, :]).sum(axis=2))
+    nc = normals[cand][:, None, :]
+    same = valid & ((normals[j] * nc).sum(axis=2) > 0.9)
+    off = np.abs(((pts[j] - pts[cand][:, None, :]) * nc).sum(axis=2))
     same &= off < 0.75
-    n_same = same.sum(axis=1)
-    use = (n_same >= 4) & fit.ok
-    if only is not None:
-        use &= only
-    use = np.flatnonzero(use)
+    keep = same.sum(axis=1) >= 4
+    use, same, j = cand[keep], same[keep], j[keep]
     if len(use) == 0:
         return fit
     s_n = fit.sigma * c  # blur along the normal
 
     def pooled(v):
-        vals = np.where(same[use], v[j[use]], np.nan)
+        vals = np.where(same, v[j], np.nan)
         return np.nanmedian(vals, axis=1)
 
     A = pooled(fit.level)
