@@ -66,7 +66,14 @@ def execute(ctx: TaskContext, claimed: lifecycle.ClaimedJob, kinds: dict) -> str
             ctx.sessions, claimed, "internal_error", f"internal error: {type(exc).__name__}: {exc}"
         )
         return "failed"
-    lifecycle.finish_done(ctx.sessions, claimed, result)
+    try:
+        lifecycle.finish_done(ctx.sessions, claimed, result)
+    except Exception as exc:  # e.g. a result the database cannot store
+        log.error("job %s: storing the result failed:\n%s", claimed.id, traceback.format_exc())
+        lifecycle.finish_failed(
+            ctx.sessions, claimed, "internal_error", f"the result could not be stored: {type(exc).__name__}: {exc}"
+        )
+        return "failed"
     return "done"
 
 
@@ -91,7 +98,12 @@ def worker_main(settings_json: str, wake, parent_pid: int) -> None:
     wake_fd = wake.fileno()
     os.set_blocking(wake_fd, False)
     while os.getppid() == parent_pid:
-        claimed = lifecycle.claim_next(ctx.sessions, pid, list(kinds))
+        try:
+            claimed = lifecycle.claim_next(ctx.sessions, pid, list(kinds))
+        except Exception:  # database unreachable or busy: wait and retry, do not crash-loop
+            log.exception("claiming a job failed; retrying")
+            _wait_for_wake(wake_fd, max(settings.worker_poll_s, 1.0))
+            continue
         if claimed is None:
             _wait_for_wake(wake_fd, settings.worker_poll_s)
             continue
