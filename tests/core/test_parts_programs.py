@@ -142,3 +142,19 @@ def test_part_thicker_than_its_program_says(station):
     b3 = {x.name: x for x in r3.dimensions}
     H = truth.camera_height_mm
     assert b3["L5"].value / by["L5"].value == pytest.approx((H - 3) / (H - 5), rel=3e-4)
+
+
+def test_symmetric_outline_with_one_hole_is_aligned_by_the_hole(station):
+    """A 180°-symmetric outline fits the drawing either way round; the single round
+    hole decides (alignment by the outer profile, tie broken by matched holes)."""
+    from sheetgauge.sim import small_part
+
+    part = small_part(0.0)
+    img, truth = station.render_part(part, rotation_deg=180.0, offset_mm=(1.0, 2.0), seed=12)
+    prog = PartProgram.from_dict(program_from_sim(part))
+    r = measure_part(img, camera=truth.camera(), plane=truth.plane(), thickness_mm=0.0, part=prog)
+    d = r.to_dict()
+    assert d["alignment"]["method"].startswith("profile")
+    assert abs(abs(d["alignment"]["rotation_deg"]) - 180.0) < 0.05
+    assert d["alignment"]["missing"] == []
+    assert d["verdict"] == "pass", [x for x in d["dimensions"] if not x["pass"]]

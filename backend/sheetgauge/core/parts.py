@@ -570,8 +570,12 @@ def _icp(P: np.ndarray, Q: np.ndarray, R, t, iters: int = 30):
     return R, t, float(np.sqrt(np.mean(d**2)))
 
 
-def _align_profile(P: np.ndarray, Q: np.ndarray):
-    """Outer-profile alignment from principal axes (4 candidate turns), then ICP."""
+def _align_profile(P: np.ndarray, Q: np.ndarray, holes=None, gate: float = 2.0):
+    """Outer-profile alignment from principal axes (4 candidate turns), then ICP.
+
+    A symmetric outline fits equally well turned by 180°: ``holes`` = (measured
+    centres, diameters, nominal centres, diameters) breaks the tie by the number of
+    holes each candidate matches."""
     mp, mq = P.mean(axis=0), Q.mean(axis=0)
 
     def axis(X):
@@ -586,8 +590,18 @@ def _align_profile(P: np.ndarray, Q: np.ndarray):
         R = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
         t = mq - R @ mp
         R, t, rms = _icp(sub, Q, R, t)
-        if best is None or rms < best[2]:
-            best = (R, t, rms)
+        score = 0
+        if holes is not None and len(holes[0]) and len(holes[2]):
+            mc, md, nc, nd = holes
+            X = mc @ R.T + t
+            d = np.hypot(*(X[:, None] - nc[None]).transpose(2, 0, 1))
+            ok = np.abs(md[:, None] - nd[None]) < np.maximum(0.5, 0.05 * nd[None])
+            score = int((np.where(ok, d, np.inf).min(axis=1) < gate).sum())
+        # more matched holes first; among equals the profile fit (a clearly better
+        # profile fit wins over a hole that may be missing)
+        key = (-score, round(rms / max(gate * 0.05, 1e-9)))
+        if best is None or key < best[3]:
+            best = (R, t, rms, key)
     return best[0], best[1]
 
 
@@ -636,7 +650,7 @@ def evaluate_part(
         tr = _align_holes(mc, md, nc, nd, gate_mm)
         method = "holes"
     if tr is None and outer_xy is not None and len(outer_xy) > 10 and len(Qouter):
-        tr = _align_profile(np.asarray(outer_xy), Qouter)
+        tr = _align_profile(np.asarray(outer_xy), Qouter, holes=(mc, md, nc, nd), gate=gate_mm)
         method = "profile"
     if tr is None:
         warnings.append("the measurement could not be aligned to the part program")
