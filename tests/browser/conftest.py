@@ -124,7 +124,7 @@ def pytest_runtest_makereport(item, call):
 
 
 @pytest.fixture
-def page(browser_context, server, request):
+def page(browser_context, server, request, shots):
     pg = browser_context.new_page()
     errors: list[str] = []
     pg.on("pageerror", lambda e: errors.append(str(e)))
@@ -144,6 +144,8 @@ def page(browser_context, server, request):
 @pytest.fixture(scope="session")
 def shots():
     SHOTS.mkdir(parents=True, exist_ok=True)
+    for old in SHOTS.glob("FAILED-*.png"):  # from an earlier run
+        old.unlink()
 
     def take(page, name: str):
         page.wait_for_timeout(300)  # let the spring animation of the viewer settle
