@@ -188,6 +188,11 @@ class _Observation:
     expected: int
     alt_px: np.ndarray | None = None  # coded targets: the radial-edge centres
     alt_radius_mm: np.ndarray | None = None
+    # coded targets: further ellipse centres of the same points (the ring's boundaries),
+    # each (px (N, 2) with NaN where missing, radius_mm (N,), weight (N,)); the
+    # primary set's weight is ``weight``
+    more: tuple = ()
+    weight: np.ndarray | None = None
 
     def using_radial(self) -> "_Observation":
         if self.alt_px is None:
@@ -242,7 +247,18 @@ def _observe(image: np.ndarray, spec: TargetSpec, name: str) -> _Observation:
     rad = np.full(len(sel), spec.center_radius_mm)
     rpx = np.array([t.center_px for t in sel], dtype=np.float64)
     rrad = np.array([spec.center_radius_mm if t.method == "ellipse" else np.nan for t in sel])
-    return _Observation(name, obj, px, rad, spec.n_points, rpx, rrad)
+    more = []
+    for ratio in (spec.ring_inner_radius_mm / spec.center_radius_mm, spec.ring_outer_radius_mm / spec.center_radius_mm):
+        mpx = np.full((len(sel), 2), np.nan)
+        mw = np.zeros(len(sel))
+        for i, t in enumerate(sel):
+            for rr, ell, wt in t.ring_ellipses:
+                if abs(rr - ratio) < 1e-9:
+                    mpx[i] = ell.center
+                    mw[i] = wt
+        more.append((mpx, np.full(len(sel), ratio * spec.center_radius_mm), mw))
+    w0 = np.array([max(t.n_center_points, 4) / 4.0 for t in sel], dtype=np.float64)
+    return _Observation(name, obj, px, rad, spec.n_points, rpx, rrad, tuple(more), w0)
 
 
 # ------------------------------------------------------------------------------------
@@ -277,6 +293,19 @@ def _corrected(obs: _Observation, camera: CameraModel, rvec, tvec) -> np.ndarray
     m = np.isfinite(obs.radius_mm)
     if np.any(m):
         px[m] -= ellipse_center_bias(camera, rvec, tvec, obs.object_mm[m], obs.radius_mm[m])
+    if obs.more:
+        # weighted mean of all bias-corrected ellipse centres of each point
+        w0 = obs.weight if obs.weight is not None else np.ones(len(px))
+        acc = px * w0[:, None]
+        wsum = w0.copy()
+        for mpx, mrad, mw in obs.more:
+            ok = np.all(np.isfinite(mpx), axis=1) & np.isfinite(mrad) & (mw > 0)
+            if not np.any(ok):
+                continue
+            c = mpx[ok] - ellipse_center_bias(camera, rvec, tvec, obs.object_mm[ok], mrad[ok])
+            acc[ok] += c * mw[ok, None]
+            wsum[ok] += mw[ok]
+        px = acc / wsum[:, None]
     return px
 
 

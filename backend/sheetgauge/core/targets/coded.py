@@ -48,8 +48,10 @@ from sheetgauge.core.ellipses import (
     Ellipse,
     EllipseFitError,
     conic_matrix,
+    conic_normals,
     ellipse_affine_frame,
     fit_ellipse,
+    sampson_distance,
 )
 from sheetgauge.core.targets._subpixel import as_float_image, refine_edge_model, sample_image
 from sheetgauge.core.targets.circle_grid import fit_dot_ellipse
@@ -73,6 +75,11 @@ class CodedTarget:
     radial_residual_px: float = float("nan")
     contrast: float = 0.0
     bits: tuple[bool, ...] = field(default=(), repr=False)
+    n_center_points: int = 0
+    # the ring's inner and outer boundary ellipses fitted to their bright arcs:
+    # (radius / centre radius, Ellipse, weight = 1 / centre variance in edge-point
+    # variances; the full central circle's is n_center_points / 4)
+    ring_ellipses: tuple = field(default=(), repr=False)
 
     def to_dict(self) -> dict:
         return {
@@ -460,6 +467,67 @@ def _radial_edges(
     return edges
 
 
+def _ring_boundary_ellipses(img: np.ndarray, e: Ellipse, ri: float, ro: float, dec: _Decoded) -> tuple:
+    """Sub-pixel ellipses of the ring's inner and outer boundaries, fitted to the arcs
+    of the bright sectors (away from their radial edges). Their centres are further
+    estimates of the target's centre (each with its own perspective bias, which the
+    calibration removes with the circle's radius)."""
+    E = ellipse_affine_frame(e)
+    cen = e.center
+    t_all = []
+    for k, bit in enumerate(dec.bits):
+        if bit:
+            a0 = dec.phase + k * _SECTOR + np.radians(6)
+            a1 = dec.phase + (k + 1) * _SECTOR - np.radians(6)
+            t_all.append(np.linspace(a0, a1, 16, endpoint=False))
+    if not t_all:
+        return ()
+    t = np.concatenate(t_all)
+    out = []
+    for rho, inward in ((ri, False), (ro, True)):
+        n_per = max(8, int(np.ceil(rho * np.sqrt(e.a * e.b) * np.radians(18))))
+        tt = np.concatenate([np.linspace(q[0], q[-1], n_per) for q in t_all])
+        ell = Ellipse(center=cen, a=e.a * rho, b=e.b * rho, angle=e.angle, coeffs=np.zeros(6))
+        pts = cen + np.column_stack([np.cos(tt), np.sin(tt)]) @ (rho * E).T
+        # outward normal of the scaled ellipse at the points
+        u = np.linalg.solve(rho * E, (pts - cen).T).T
+        nrm = u @ np.linalg.inv(rho * E)
+        nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+        if inward:
+            nrm = -nrm
+        fit = None
+        for _ in range(2):
+            q, ok, _, _ = refine_edge_model(img, pts, nrm, half_px=3.0)
+            q = q[ok]
+            if len(q) < 12:
+                fit = None
+                break
+            try:
+                fit = fit_ellipse(q)
+                r = sampson_distance(fit.coeffs, q)
+                mad = 1.4826 * np.median(np.abs(r - np.median(r))) + 1e-4
+                q = q[np.abs(r - np.median(r)) < max(3.5 * mad, 0.05)]
+                fit = fit_ellipse(q)
+            except EllipseFitError:
+                fit = None
+                break
+            pts = q
+            nrm = conic_normals(fit.coeffs, q) * (-1.0 if inward else 1.0)
+        if fit is not None and abs(np.sqrt(fit.a * fit.b) / (rho * np.sqrt(e.a * e.b)) - 1) < 0.2:
+            # weight = 1 / variance of the centre (in units of the edge-point variance)
+            # for a circle fitted to points at these angles: [cos θ, sin θ, 1] design
+            uu = np.linalg.solve(ellipse_affine_frame(fit), (pts - fit.center).T).T
+            th = np.arctan2(uu[:, 1], uu[:, 0])
+            A = np.column_stack([np.cos(th), np.sin(th), np.ones_like(th)])
+            try:
+                cov = np.linalg.inv(A.T @ A)
+                w = 1.0 / float(cov[0, 0] + cov[1, 1])
+            except np.linalg.LinAlgError:
+                w = 0.0
+            out.append((float(rho), fit, w))
+    return tuple(out)
+
+
 # ------------------------------------------------------------------------------------
 # detection
 
@@ -473,6 +541,7 @@ def detect_coded_targets(
     min_contrast: float | None = None,
     window_px: float | None = None,
     radial: bool = True,
+    ring_fits: bool = True,
 ) -> list[CodedTarget]:
     """Detect and decode every ring-coded target (bright on dark) in an image.
 
@@ -480,7 +549,9 @@ def detect_coded_targets(
     circle's radius (api-v1's ``ring_inner_radius_mm / center_radius_mm`` …; paper 001
     uses 1:2:4). Targets that do not decode cleanly are left out. ``center_px`` is the
     radial-edge centre (``method = "radial"``) where it could be computed, else the
-    central ellipse's centre (``method = "ellipse"``).
+    central ellipse's centre (``method = "ellipse"``). With ``ring_fits`` the ring's
+    inner and outer boundaries are fitted too (``ring_ellipses``; calibration uses
+    them as further, bias-corrected estimates of the centre).
     """
     ri, ro = float(ring_inner_ratio), float(ring_outer_ratio)
     if not 1.0 < ri < ro:
@@ -516,7 +587,7 @@ def detect_coded_targets(
         if isinstance(dec0, str):
             continue
         try:
-            e, _, _ = fit_dot_ellipse(img, e0, dark_inside=False)
+            e, n_center, _ = fit_dot_ellipse(img, e0, dark_inside=False)
         except EllipseFitError:
             continue
         dec = _decode(img, _affine_map(e), ri, ro, mc)
@@ -531,7 +602,7 @@ def detect_coded_targets(
         if radial:
             try:
                 # keep the profiles' windows clear of the arcs at both ends of an edge
-                margin = float(np.clip(0.1 * (ro - ri) * np.sqrt(e.a * e.b), 2.5, 4.0))
+                margin = float(np.clip(0.15 * (ro - ri) * np.sqrt(e.a * e.b), 2.5, 6.0))
                 edges = _radial_edges(img, labels, stats, e, _affine_map(e), ri, ro, dec, margin)
                 if len(edges) >= 4:
                     c_rad, rms, ok = radial_center(edges, e.center)
@@ -555,6 +626,8 @@ def detect_coded_targets(
                 radial_residual_px=rms,
                 contrast=dec.contrast,
                 bits=dec.bits,
+                n_center_points=int(n_center),
+                ring_ellipses=_ring_boundary_ellipses(img, e, ri, ro, dec) if ring_fits else (),
             )
         )
     # one target per code: duplicates mean a misread somewhere; keep none of them
