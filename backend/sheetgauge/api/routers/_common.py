@@ -17,6 +17,8 @@ _DESCRIPTIONS = {
     413: "Upload or image too large",
     415: "Not a supported image format",
     422: "Invalid input",
+    500: "Internal error (the server log has the details)",
+    503: "A needed component is not available (e.g. core_unavailable)",
 }
 
 ERROR_RESPONSES = {code: {"model": ErrorResponse, "description": d} for code, d in _DESCRIPTIONS.items()}
