@@ -471,7 +471,7 @@ def fit_edge_profiles(
     lateral=(-0.5, 0.5),
     search: float = 1.6,
     iters: int = 3,
-    wall_sample: int = 300,
+    wall_sample: int = 150,
     wall_search: tuple[int, int] = (8, 5),
 ) -> ProfileFit:
     """Fit the single- or double-step edge model across the edge at every point.
