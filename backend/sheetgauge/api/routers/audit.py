@@ -7,6 +7,7 @@ from sqlalchemy import select
 
 from sheetgauge.api.auth import Principal, require_roles
 from sheetgauge.api.deps import DbSession
+from sheetgauge.api.errors import ApiError
 from sheetgauge.api.routers._common import make_router
 from sheetgauge.api.schemas import AuditPage
 from sheetgauge.api.services import decode_cursor, encode_cursor
@@ -32,8 +33,6 @@ def list_audit(
     if cursor:
         _at, last_id = decode_cursor(cursor)
         if not isinstance(last_id, int):
-            from sheetgauge.api.errors import ApiError
-
             raise ApiError(422, "invalid_cursor", "the cursor is not one this server gave out")
         q = q.where(AuditEntry.id < last_id)
     rows = session.scalars(q.order_by(AuditEntry.id.desc()).limit(limit + 1)).all()

@@ -9,7 +9,7 @@ from sheetgauge.api.auth import Principal, require_roles
 from sheetgauge.api.deps import DbSession
 from sheetgauge.api.errors import ApiError
 from sheetgauge.api.routers._common import make_router
-from sheetgauge.api.schemas import KeyCreate, KeyCreated, KeyList, KeyOut
+from sheetgauge.api.schemas import KeyCreate, KeyCreated, KeyList
 from sheetgauge.store import audit
 from sheetgauge.store.keys import create_key
 from sheetgauge.store.models import ApiKey, utcnow
