@@ -289,3 +289,44 @@ def test_post_and_get_bodies_read_the_same(api):
     got = api.get(f"/api/v1/measurements/{posted['id']}").json()
     assert posted["created_at"] == got["created_at"] and posted["created_at"].endswith("Z")
     assert set(posted) <= set(got)
+
+
+def test_a_laser_image_gives_the_thickness_with_the_stations_laser_calibration(api):
+    import numpy as np
+
+    from service_helpers import backlit_part, encode
+    from sheetgauge.core.thickness import LaserCalibration
+    from sheetgauge.devices.laser_calibration import LaserCalibrationStore
+
+    settings = api.app.state.sheetgauge.settings
+    store = LaserCalibrationStore(settings.data_dir / "devices" / settings.station_name / "laser")
+    # the spot moves 20 px along x for 10 mm of height
+    store.save(LaserCalibration.fit([[40.0, 60.0], [60.0, 60.0]], [0.0, 10.0]), created_by="test", station="station-1")
+    yy, xx = np.mgrid[0:120, 0:160]
+    spot = (10 + 200 * np.exp(-((xx - 50.3) ** 2 + (yy - 60.2) ** 2) / 8.0)).astype(np.uint8)
+    r = api.post("/api/v1/measurements", data={"calibration_id": "none"},
+                 files={"image": ("p.png", encode(backlit_part(160, 120), ".png"), "image/png"),
+                        "laser_image": ("spot.png", encode(spot, ".png"), "image/png")})
+    assert r.status_code in (201, 202), r.text
+    m = r.json()
+    assert m["thickness_source"] == "laser" and abs(m["thickness_mm"] - 5.15) < 0.01
+    # a spot on the bare backlight is not the part's surface
+    off = (10 + 200 * np.exp(-((xx - 10.0) ** 2 + (yy - 10.0) ** 2) / 8.0)).astype(np.uint8)
+    r = api.post("/api/v1/measurements", data={"calibration_id": "none"},
+                 files={"image": ("p.png", encode(backlit_part(160, 120), ".png"), "image/png"),
+                        "laser_image": ("spot.png", encode(off, ".png"), "image/png")})
+    assert r.status_code == 422 and error_code(r) == "laser_spot_not_found"
+
+
+def test_audit_log_pages_newest_first(api):
+    for i in range(5):
+        api.post("/api/v1/keys", json={"name": f"k{i}", "role": "mes"})
+    seen, cursor = [], None
+    while True:
+        page = api.get("/api/v1/audit", params={"limit": 2, **({"cursor": cursor} if cursor else {})}).json()
+        seen += page["items"]
+        cursor = page["next_cursor"]
+        if not cursor:
+            break
+    assert [e["details"]["name"] for e in seen] == ["k4", "k3", "k2", "k1", "k0"]
+    assert all(e["action"] == "key.create" and e["actor"] == "SHEETGAUGE_ADMIN_KEY" for e in seen)
