@@ -100,13 +100,20 @@ async function route() {
     clear(root, errorBox(`The ${view.title} view is not available to the role “${session.me.role}”.`));
     return;
   }
-  clear(root);
+  // each render gets its own container: a view still awaiting the API when the user
+  // moves on writes into its detached container, never over the next view
+  const token = ++routeToken;
+  const container = h('div.view-root');
+  clear(root, container);
   try {
-    cleanup = (await view.mod.render(root, segs.slice(1), params, session)) || null;
+    const done = (await view.mod.render(container, segs.slice(1), params, session)) || null;
+    if (token === routeToken) cleanup = done;
+    else if (done) done(); // superseded while loading
   } catch (err) {
-    clear(root, errorBox(err, `${view.title} could not be shown`));
+    if (token === routeToken) clear(container, errorBox(err, `${view.title} could not be shown`));
   }
 }
+let routeToken = 0;
 
 setUnauthorizedHandler((err) => {
   // the key was revoked or the server restarted without it: back to sign-in, say why

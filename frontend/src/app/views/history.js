@@ -132,17 +132,20 @@ async function renderRecord(root, id, params, session) {
     const extra = reviewPanel(rec, canReview, (updated) => { banner(`Review saved: ${updated.review ? updated.review.decision : 'ok'}.`, 'info'); show(updated); });
     current = await renderMeasurement(host, rec, { extra });
   }
-  try {
-    let rec = await api(`/measurements/${encodeURIComponent(id)}`);
-    if (rec.status !== 'done' && rec.status !== 'failed') {
-      host.append(h('p.muted', `Status: ${rec.status}…`));
-      rec = await pollRecord(`/measurements/${encodeURIComponent(id)}`);
+  const abort = new AbortController();
+  (async () => {
+    try {
+      let rec = await api(`/measurements/${encodeURIComponent(id)}`, { signal: abort.signal });
+      if (rec.status !== 'done' && rec.status !== 'failed') {
+        host.append(h('p.muted', `Status: ${rec.status}…`));
+        rec = await pollRecord(`/measurements/${encodeURIComponent(id)}`, null, { signal: abort.signal });
+      }
+      await show(rec);
+    } catch (err) {
+      if (err.name !== 'AbortError') clear(host, errorBox(err, `Measurement ${id}`));
     }
-    await show(rec);
-  } catch (err) {
-    clear(host, errorBox(err, `Measurement ${id}`));
-  }
-  return () => { if (current) current.destroy(); };
+  })();
+  return () => { abort.abort(); if (current) current.destroy(); };
 }
 
 async function renderTrend(root, params, session) {

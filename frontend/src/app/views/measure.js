@@ -130,10 +130,10 @@ export async function render(root, segs, params, session) {
   });
 
   if (segs[0]) {
-    try {
-      const rec = await api(`/measurements/${encodeURIComponent(segs[0])}`);
-      await follow(rec);
-    } catch (err) { if (err.name !== 'AbortError') out.append(errorBox(err, `Measurement ${segs[0]}`)); }
+    // not awaited: the view (and its cleanup) is in place while a running job is followed
+    api(`/measurements/${encodeURIComponent(segs[0])}`, { signal: abort.signal })
+      .then((rec) => follow(rec))
+      .catch((err) => { if (err.name !== 'AbortError') out.append(errorBox(err, `Measurement ${segs[0]}`)); });
   }
 
   return () => { abort.abort(); if (current) current.destroy(); };
