@@ -67,6 +67,8 @@ def cmd_create_key(args) -> int:
 
 
 def cmd_run(_args) -> int:
+    import logging
+
     import uvicorn
 
     from sheetgauge.api.app import create_app
@@ -75,6 +77,7 @@ def cmd_run(_args) -> int:
     from sheetgauge.store.keys import rotate_bootstrap_key
 
     settings = _settings()
+    logging.basicConfig(level=settings.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
     print(f"SheetGauge {__version__}", flush=True)
     print(f"data folder: {settings.data_dir.resolve()}", flush=True)
     _migrate(settings)
