@@ -78,6 +78,7 @@ def cmd_run(_args) -> int:
 
     settings = _settings()
     logging.basicConfig(level=settings.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    logging.getLogger("alembic").setLevel(logging.WARNING)  # the migrate line below says it
     print(f"SheetGauge {__version__}", flush=True)
     print(f"data folder: {settings.data_dir.resolve()}", flush=True)
     _migrate(settings)
