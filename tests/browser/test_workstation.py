@@ -139,6 +139,15 @@ def test_calibration_from_simulated_targets(page, server, sim_images, shots):
     n_drawn = page.evaluate("sgViewer.items[0].pts.length")
     assert n_drawn == len(rec["per_image"][0]["points_px"]) == GRID["rows"] * GRID["cols"]
     assert painted_overlay_pixels(page) > 100
+    # hover a detected centre: its target position and reprojection error
+    per0 = rec["per_image"][0]
+    sx, sy = page.evaluate(f"sgViewer.toScreen({per0['points_px'][7][0]}, {per0['points_px'][7][1]})")
+    vb = page.locator("[data-testid=viewer]").bounding_box()
+    page.mouse.move(vb["x"] + sx, vb["y"] + sy)
+    page.wait_for_selector("[data-testid=hover-tip]:not([hidden])")
+    tip = page.inner_text("[data-testid=hover-tip]")
+    err7 = math.hypot(*per0["residuals_px"][7])
+    assert f"{err7:.4f} px" in tip and "on the target" in tip, tip
     shots(page, "calibration-report")
     page.click("[data-testid=activate]")
     page.wait_for_selector("[data-testid=activate]:has-text('Active')")

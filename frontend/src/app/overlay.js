@@ -384,7 +384,12 @@ export function calibrationItems(per) {
     vectors: vectors.some(Boolean) ? vectors : null, vectorGain: gain,
     info: (i) => ({
       title: `Detected point ${i}`,
-      rows: [['centre px', fmtPoint(pts[i], 'px')], ['reprojection error', mags[i] !== undefined ? `${num(mags[i], 4)} px` : '—']],
+      rows: [
+        ['centre px', fmtPoint(pts[i], 'px')],
+        ...(per.object_points_mm && per.object_points_mm[i] ? [['on the target', fmtPoint(per.object_points_mm[i], 'mm')]] : []),
+        ['reprojection error', mags[i] !== undefined ? `${num(mags[i], 4)} px` : '—'],
+        ...(vectors[i] ? [['residual x, y', `${num(vectors[i][0], 4)}, ${num(vectors[i][1], 4)} px`]] : []),
+      ],
     }),
   }];
 }
