@@ -40,7 +40,7 @@ def test_every_valid_code_decodes():
     dst = np.float32([[20, 10], [w + 40, 30], [w + 10, h + 50], [0, h + 20]])
     H = cv2.getPerspectiveTransform(src, dst)
     img = _view(png, H, (w + 60, h + 70))
-    found = detect_coded_targets(img, radial=False)  # decoding only (the centres are tested below)
+    found = detect_coded_targets(img, radial=False, ring_fits=False)  # decoding only (centres: below)
     got = sorted(t.code for t in found)
     assert got == sorted(valid_codes())  # all 339, each once, nothing else
 
