@@ -1,72 +1,14 @@
-"""A tiny ray-cast renderer of thick backlit parts for the measurement tests.
+"""Helpers for the measurement tests and benchmark: a small simulated station whose
+thick parts show crescents of a few px in 640x480 images, a test plate, and a part
+program (``core.parts`` JSON) built from a ``sheetgauge.sim`` part.
 
-Independent of ``sheetgauge.sim`` on purpose (a second, simple implementation to check
-the measurement against): a rectangle with optional circular holes, thickness T,
-vertical walls, seen through ``core.camera``.  A ray is dark where it meets the top
-face, grey (``wall``) where it meets a wall, bright where it reaches the backlight.
-The image is rendered at ``ss``x supersampling, blurred with a Gaussian of
-``sigma_px`` (in output pixels) and box-averaged, so the pixel integration is real.
+(A first, point-sampled renderer lived here; it aliased straight edges by up to 1/8 px
+and was replaced by the simulator's exact-coverage rasteriser.)
 """
 
 from __future__ import annotations
 
-import cv2
-import numpy as np
-
-from sheetgauge.core.camera import CameraModel, PlanePose, backproject_to_plane
-
-
-def default_camera(width=640, height=480, f_px=1500.0, height_mm=470.0, tilt_deg=0.0, offset_xy=(0.0, 0.0)):
-    cam = CameraModel.from_focal(f_px * 0.005, 0.005, (width, height))
-    R = cv2.Rodrigues(np.array([np.radians(tilt_deg), 0.0, 0.0]))[0]
-    # plane frame: x right, y down (as seen), z away from camera; camera above origin
-    t = np.array([-offset_xy[0], -offset_xy[1], height_mm])
-    plane = PlanePose.from_matrix(R, R @ np.zeros(3) + t)
-    return cam, plane
-
-
-def render_part(
-    cam: CameraModel,
-    plane: PlanePose,
-    *,
-    rect=(-70.0, -50.0, 70.0, 50.0),
-    holes=((30.0, 10.0, 8.0), (-35.0, -15.0, 5.0)),
-    thickness_mm=0.0,
-    bright=220.0,
-    dark=25.0,
-    wall=110.0,
-    sigma_px=0.9,
-    noise=0.0,
-    ss=4,
-    seed=0,
-):
-    """Render; returns a uint8 image. ``holes`` are (x, y, r) in mm on the plane."""
-    w, h = cam.image_size
-    # supersample centres in output pixel coordinates
-    o = (np.arange(ss) + 0.5) / ss - 0.5
-    xs = (np.arange(w)[:, None] + o[None, :]).ravel()
-    ys = (np.arange(h)[:, None] + o[None, :]).ravel()
-    X, Y = np.meshgrid(xs, ys)
-    px = np.column_stack([X.ravel(), Y.ravel()])
-    top = backproject_to_plane(cam, plane, px, thickness_mm)
-    bot = backproject_to_plane(cam, plane, px, 0.0)
-
-    def material(p):
-        x, y = p[:, 0], p[:, 1]
-        inside = (x >= rect[0]) & (x <= rect[2]) & (y >= rect[1]) & (y <= rect[3])
-        for cx, cy, r in holes:
-            inside &= (x - cx) ** 2 + (y - cy) ** 2 > r * r
-        return inside
-
-    mt = material(top)
-    mb = material(bot)
-    val = np.where(mt, dark, np.where(mb, wall, bright)).reshape(len(ys), len(xs))
-    if sigma_px > 0:
-        val = cv2.GaussianBlur(val, (0, 0), sigma_px * ss)
-    img = val.reshape(h, ss, w, ss).mean(axis=(1, 3))
-    if noise > 0:
-        img = img + np.random.default_rng(seed).normal(0, noise, img.shape)
-    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+from sheetgauge.core.camera import CameraModel
 
 
 def program_from_sim(part, *, tol=(-0.05, 0.05), thickness_mm=None, profile_tol=0.2):
