@@ -349,7 +349,7 @@ export function measurementItems(rec) {
     if (a && b) {
       const id = dimensionId(d, i);
       items.push({
-        id, type: 'dimension', layer: 'dimensions', a, b, color, width: 1.6,
+        id, type: 'dimension', layer: 'dimensions', a, b, color, width: 1.6, state,
         label: `${d.name} ${d.value === null || d.value === undefined ? 'missing' : num(d.value, units === 'px' ? 2 : 3)}`,
         info,
       });

@@ -53,8 +53,20 @@ function layerToggles(viewer, counts) {
   return h('div.layers', { 'data-testid': 'layers' },
     row('upper', 'upper edges', COLORS.upper), row('lower', 'lower edges', COLORS.lower),
     row('features', 'fitted circles & lines', COLORS.fit), row('dimensions', 'dimensions', COLORS.pass),
-    h('div.legend', ['pass', 'near', 'fail'].map((s) => h('span.legend-item', h('span.swatch', { style: { background: COLORS[s] } }), s === 'near' ? 'near limit' : s))),
+    h('div.legend', ['pass', 'near', 'fail'].map((s) => h('span.legend-item', h('span.swatch', { style: { background: COLORS[s] } }), s === 'near' ? 'near limit' : s)),
+      dimFilter(viewer, counts.dimensions || 0)),
   );
+}
+
+// With many dimensions (the automatic set of a big part has dozens) the image gets busy:
+// show all of them, only those failing or near a limit, or none.
+function dimFilter(viewer, n) {
+  const sel = h('select.small', { 'data-testid': 'dim-filter', title: 'which dimensions to draw on the image' },
+    h('option', { value: 'all' }, 'draw all dimensions'), h('option', { value: 'attention' }, 'draw failing & near-limit only'));
+  const apply = () => viewer.setFilter(sel.value === 'attention' ? (it) => it.layer !== 'dimensions' || it.state === 'fail' || it.state === 'near' || it.state === 'missing' : null);
+  sel.addEventListener('change', apply);
+  if (n > 25) { sel.value = 'attention'; apply(); }
+  return sel;
 }
 
 export function dimensionTable(rec, onPick) {

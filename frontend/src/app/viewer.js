@@ -188,6 +188,16 @@ export class OverlayViewer {
     this.requestDraw();
   }
 
+  /** Show only the items passing `fn` (null: all), e.g. dimensions needing attention. */
+  setFilter(fn) {
+    this.filter = fn;
+    this.requestDraw();
+  }
+
+  isShown(it) {
+    return !this.hidden.has(it.layer) && (!this.filter || this.filter(it));
+  }
+
   setLayerVisible(layer, visible) {
     if (visible) this.hidden.delete(layer); else this.hidden.add(layer);
     this.requestDraw();
@@ -248,7 +258,7 @@ export class OverlayViewer {
     const { s, ox, oy } = this.transform();
     if (!(s > 0)) return;
     const labels = [];
-    const vis = this.items.filter((it) => !this.hidden.has(it.layer));
+    const vis = this.items.filter((it) => this.isShown(it));
     const drawItem = (it, emphasis) => {
       ctx.setTransform(dpr * s, 0, 0, dpr * s, dpr * ox, dpr * oy);
       ctx.strokeStyle = it.color;
@@ -276,7 +286,7 @@ export class OverlayViewer {
     };
     for (const it of vis) drawItem(it, 0);
     const hl = [this.hover, this.flash && this.flash.until > performance.now() ? this.flash.item : null];
-    for (const it of hl) if (it && !this.hidden.has(it.layer)) drawItem(it, 2.5);
+    for (const it of hl) if (it && (this.isShown(it) || (this.flash && it === this.flash.item))) drawItem(it, 2.5);
     // labels in screen space, after all strokes so they stay readable
     ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
     ctx.setLineDash([]);
@@ -374,7 +384,7 @@ export class OverlayViewer {
     const tol = HOVER_PX / s;
     let best = null; let bestKey = [Infinity, Infinity];
     for (const it of this.items) {
-      if (!it.hoverable || this.hidden.has(it.layer) || !it.info) continue;
+      if (!it.hoverable || !this.isShown(it) || !it.info) continue;
       const d = hitDistance(it, x, y, tol);
       if (d > tol) continue;
       const key = [it.priority ?? PRIORITY[it.type] ?? 9, d];
