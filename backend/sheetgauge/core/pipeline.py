@@ -215,6 +215,8 @@ def _gray(image) -> np.ndarray:
         raise MeasurementError(f"image too small to measure: {img.shape[1]}x{img.shape[0]}")
     if not (np.issubdtype(img.dtype, np.integer) or np.issubdtype(img.dtype, np.floating)):
         raise MeasurementError(f"unsupported pixel type {img.dtype}")
+    if np.issubdtype(img.dtype, np.floating) and not np.isfinite(img).all():
+        raise MeasurementError("the image has non-finite pixel values")
     if img.dtype in (np.uint8, np.uint16, np.float32):
         return img  # the edge fits read (and convert) only the pixels they use
     return img.astype(np.float32)
