@@ -33,6 +33,13 @@ def test_capture_full_size_and_zoom_to_edge_points(page, server, shots):
     assert n_drawn == n_api > 2000
     assert page.locator("[data-testid=dim-row]").count() == len(rec["dimensions"])
     shots(page, "operator-capture-fullsize")
+    # dozens of automatic dimensions: only those needing attention are drawn at first
+    assert page.input_value("[data-testid=dim-filter]") == "attention"
+    quiet = painted_overlay_pixels(page)
+    page.select_option("[data-testid=dim-filter]", "all")
+    page.wait_for_timeout(300)
+    assert painted_overlay_pixels(page) > quiet
+    page.select_option("[data-testid=dim-filter]", "attention")
 
     # zoom far in on an edge point: each sub-pixel point is drawn at its place
     c0 = rec["contours"][0]["upper_px"][len(rec["contours"][0]["upper_px"]) // 3]
