@@ -70,7 +70,7 @@ async function renderList(root, params, session) {
   clear(root, tabs('records'), form, msg, tableHost, pager);
 
   let partNames = new Map();
-  partsList().then((ps) => {
+  const partsReady = partsList().then((ps) => {
     const names = new Map(ps.map((p) => [String(p.id), p.name]));
     for (const p of ps) partSel.append(h('option', { value: p.id }, p.name));
     if (params.get('part_id')) partSel.value = params.get('part_id');
@@ -116,6 +116,7 @@ async function renderList(root, params, session) {
       } catch (err) { clear(msg, errorBox(err, 'Export failed')); } finally { exportBtn.disabled = false; }
     });
   }
+  await partsReady; // part names in the table from the start
   await load(null);
   return null;
 }
