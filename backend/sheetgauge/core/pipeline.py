@@ -429,7 +429,7 @@ def measure_part(
         # first pass: where a second pass follows, a nominal wall grey is good enough
         # (only the plane contour for the exact crescent widths comes from it)
         g_wall = dark + 0.3 * (bright - dark) if (mm_mode and T_geo > 0 and opt.exact_wall) else None
-        pf = fit_edge_profiles(g, Q, mvec, tvec, np.where(visible, delta, 0.0), wall_grey=g_wall)
+        pf = fit_edge_profiles(g, Q, mvec, tvec, np.where(visible, delta, 0.0), wall_grey=g_wall, kappa_m=kap)
         if mm_mode and T_geo > 0 and opt.exact_wall:
             # second pass: exact crescent widths from the first pass's plane contour
             xy1 = to_plane(camera, plane, Q + (pf.s0 + np.where(visible, delta, 0.0))[:, None] * mvec, T_geo)
@@ -447,7 +447,7 @@ def measure_part(
             delta, visible = d2, vis2
             if redo.any():
                 pf2 = fit_edge_profiles(g, Q[redo], mvec[redo], tvec[redo], np.where(visible[redo], delta[redo], 0.0),
-                                        sigma_px=float(np.median(pf.sigma)))
+                                        sigma_px=float(np.median(pf.sigma)), kappa_m=kap[redo])
                 pf = _merge_profiles(pf, pf2, redo)
         if mm_mode and T_geo > 0 and opt.check_thickness:
             thickness_check = _check_thickness(g, Q, mvec, tvec, delta, pf, T_geo, dark, bright)

@@ -218,8 +218,12 @@ class ProfileFit:
     ok: np.ndarray
 
 
-def _gather(image, q, m, t, s_lo, s_hi, step, lateral):
-    """Nearest pixels along each normal: values, exact normal offsets s, weights."""
+def _gather(image, q, m, t, s_lo, s_hi, step, lateral, kappa_m=None):
+    """Nearest pixels along each normal: values, exact normal offsets s, weights.
+
+    With ``kappa_m`` the offset of a pixel ``l`` to the side of the normal line is
+    measured to the curved edge, not to its tangent: ``s - κ l² / 2`` (a hole of
+    radius R otherwise reads ~l²/2R small, 0.006 px at R = 26 px)."""
     h, w = image.shape[:2]
     ns = int(np.ceil((s_hi - s_lo).max() / step)) + 1
     j = np.arange(ns)[None, :]
@@ -234,7 +238,12 @@ def _gather(image, q, m, t, s_lo, s_hi, step, lateral):
     ixc = np.clip(ix, 0, w - 1)
     iyc = np.clip(iy, 0, h - 1)
     vals = image[iyc, ixc].astype(np.float64)
-    s = (ix - q[:, None, None, 0]) * m[:, None, None, 0] + (iy - q[:, None, None, 1]) * m[:, None, None, 1]
+    dx = ix - q[:, None, None, 0]
+    dy = iy - q[:, None, None, 1]
+    s = dx * m[:, None, None, 0] + dy * m[:, None, None, 1]
+    if kappa_m is not None:
+        lat = dx * t[:, None, None, 0] + dy * t[:, None, None, 1]
+        s = s - 0.5 * np.asarray(kappa_m, dtype=np.float64)[:, None, None] * lat * lat
     n = len(q)
     expected = inside.sum(axis=1) * L.shape[-1]
     return vals.reshape(n, -1), s.reshape(n, -1), ok.reshape(n, -1).astype(np.float64), expected
@@ -473,6 +482,7 @@ def fit_edge_profiles(
     iters: int = 3,
     wall_sample: int = 150,
     wall_search: tuple[int, int] = (8, 5),
+    kappa_m: np.ndarray | None = None,
 ) -> ProfileFit:
     """Fit the single- or double-step edge model across the edge at every point.
 
@@ -503,7 +513,7 @@ def fit_edge_profiles(
 
     s_lo = -search - delta - half_len
     s_hi = search + half_len + delta  # the threshold contour may lie on either edge
-    y, s, wgt, expected = _gather(img, q, m, t, s_lo, s_hi, step, lateral)
+    y, s, wgt, expected = _gather(img, q, m, t, s_lo, s_hi, step, lateral, kappa_m)
     # float32 halves the memory traffic; offsets of a few px keep ~1e-6 px resolution
     y, s, wgt = y.astype(np.float32), s.astype(np.float32), wgt.astype(np.float32)
 
