@@ -32,7 +32,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results import md_table, write_section  # noqa: E402
 
 from sheetgauge.core.calibration import calibrate, detect_calibration_targets  # noqa: E402
-from sheetgauge.core.camera import project_plane_points  # noqa: E402
 from sheetgauge.core.targets.board import preferred_codes  # noqa: E402
 from sheetgauge.core.targets.codes import code_bits, sector_index  # noqa: E402
 from sheetgauge.core.targets.coded import detect_coded_targets  # noqa: E402

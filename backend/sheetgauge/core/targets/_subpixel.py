@@ -1,14 +1,17 @@
 """Sub-pixel edge location along given normals, for the targets' own use.
 
-The Gaussian fit of paper 001, sec. 2 step 2 (eq. 1): across an edge the first
-derivative of the grey profile is close to a Gaussian whose mean is the edge. Each
-point's profile is sampled along its normal with bicubic interpolation, differentiated,
-and ``ln g`` is fitted by a parabola with weights ``g²`` (Caruana's weighted Gaussian
-fit, which is the least-squares fit of the Gaussian in the linearised, noise-weighted
-form), all points at once.
+:func:`refine_edge_model` (used by the circle grid and the coded targets) fits the
+blurred-step model to the raw pixels around each point: the Gaussian PSF of paper 001,
+eq. 1, integrated across the edge and over the square pixel's footprint, so there is no
+interpolation and no pixel-phase bias (tested to < 0.001 px on straight edges rendered
+by blurring at 8x and integrating over pixels). :func:`refine_along_normals` is the
+literal form of paper 001, sec. 2 step 2 (a Gaussian fitted to the derivative of a
+bicubically interpolated profile); it locks to the pixel grid by up to ~0.03 px and is
+kept for comparison only.
 
-This is kept local to the targets so that target centres do not depend on the
-measurement edge engine's settings; it accepts 8/16-bit or float images.
+Kept local to the targets so that target centres do not depend on the measurement edge
+engine's settings (``core.edges.refine_edges(..., "erf")`` agrees with
+:func:`refine_edge_model` to < 0.001 px on the same test); 8/16-bit or float images.
 """
 
 from __future__ import annotations

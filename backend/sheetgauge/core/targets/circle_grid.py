@@ -37,7 +37,6 @@ from sheetgauge.core.ellipses import (
     Ellipse,
     EllipseFitError,
     conic_normals,
-    ellipse_from_conic,
     ellipse_points,
     fit_ellipse,
     fit_ellipse_conic,
