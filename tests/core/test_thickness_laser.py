@@ -79,3 +79,20 @@ def test_laser_calibration_from_simulated_gauge_heights():
         LaserCalibration.fit(spots[:2], [3.0, 3.0])
     with pytest.raises(LaserSpotError, match="off the calibrated laser line"):
         cal.height_from_spot(np.array(spots[0]) + 40 * np.array([-cal.direction[1], cal.direction[0]]))
+
+
+def test_fast_back_projection_matches_the_camera_model():
+    from sheetgauge.core.camera import backproject_to_plane
+    from sheetgauge.core.thickness import lift, to_plane_near
+    from sheetgauge.sim import SimStation
+
+    st = SimStation.default()  # distortion and a tilted plane
+    cam, plane = st.camera, st.plane
+    rng = np.random.default_rng(3)
+    px = rng.uniform((0, 0), cam.image_size, (500, 2))
+    xy0 = backproject_to_plane(cam, plane, px, 0.0)
+    # a ray is straight: its point at height h follows from its ground point
+    assert np.abs(lift(plane, xy0, 7.5) - backproject_to_plane(cam, plane, px, 7.5)).max() < 1e-9
+    # Newton from nearby known points agrees with the full undistortion
+    near = px + rng.normal(0, 3.0, px.shape)
+    assert np.abs(to_plane_near(cam, plane, near, xy0, 4.0) - backproject_to_plane(cam, plane, near, 4.0)).max() < 1e-8

@@ -35,7 +35,7 @@ from .camera import CameraModel, PlanePose, project_plane_points
 from .dimensions import Dimension, UncertaintyModel, auto_dimensions
 from .features import segment_contour
 from .fitting import FitError, fit_circle
-from .thickness import to_plane
+from .thickness import to_plane, to_plane_near
 from .upper_edge import (
     METHODS,
     contour_frame,
@@ -420,8 +420,11 @@ def measure_part(
 
     # 3. upper edges
     t0 = time.perf_counter()
+    # plane positions (height 0) of the contour points: every later back-projection
+    # starts from these (Newton on the forward model, ``to_plane_near``)
+    X0_Q = to_plane(camera, plane, Q, 0.0) if mm_mode else None
     if mm_mode and T_geo > 0:
-        delta = predict_wall_offset(camera, plane, Q, mvec, T_geo, kap)
+        delta = predict_wall_offset(camera, plane, Q, mvec, T_geo, kap, xy0=X0_Q)
     else:
         delta = np.zeros(len(Q))
     visible = delta > 0.05
@@ -432,7 +435,7 @@ def measure_part(
         pf = fit_edge_profiles(g, Q, mvec, tvec, np.where(visible, delta, 0.0), wall_grey=g_wall, kappa_m=kap)
         if mm_mode and T_geo > 0 and opt.exact_wall:
             # second pass: exact crescent widths from the first pass's plane contour
-            xy1 = to_plane(camera, plane, Q + (pf.s0 + np.where(visible, delta, 0.0))[:, None] * mvec, T_geo)
+            xy1 = to_plane_near(camera, plane, Q + (pf.s0 + np.where(visible, delta, 0.0))[:, None] * mvec, X0_Q, T_geo)
             xy1[~pf.ok] = np.nan
             win = min(int(np.ceil(1.5 * np.percentile(np.abs(delta), 99.5))) + 6, 40)
             d2 = np.concatenate([
@@ -492,7 +495,7 @@ def measure_part(
     # 4. thickness conversion
     t0 = time.perf_counter()
     if mm_mode:
-        xy = to_plane(camera, plane, upper_px, T_proj)
+        xy = to_plane_near(camera, plane, np.where(np.isfinite(upper_px), upper_px, Q), X0_Q, T_proj)
         ok &= np.isfinite(xy).all(axis=1)
         # local scale (mm/px) for tolerances
         c = np.array([[w / 2, h / 2], [w / 2 + 1, h / 2]])

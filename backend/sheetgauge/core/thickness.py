@@ -25,10 +25,12 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from .camera import CameraModel, PlanePose, backproject_to_plane
+from .camera import CameraModel, PlanePose, backproject_to_plane, project_plane_points
 
 __all__ = [
     "to_plane",
+    "to_plane_near",
+    "lift",
     "paper_eq13",
     "LaserSpot",
     "LaserSpotError",
@@ -50,6 +52,39 @@ def to_plane(camera: CameraModel, plane: PlanePose, points_px: np.ndarray, heigh
     """Image points lying at ``height_mm`` above the measurement plane -> plane (x, y)
     in mm (paper 000, eq. 13 in full generality; a tilted camera included)."""
     return backproject_to_plane(camera, plane, points_px, height_mm)
+
+
+def lift(plane: PlanePose, xy0: np.ndarray, height_mm) -> np.ndarray:
+    """Plane point where the ray that meets the plane at ``xy0`` crosses height h:
+    ``N + (xy0 - N) (H - h) / H`` (N the nadir, H the camera height; exact for any
+    tilt and lens, as a ray is straight)."""
+    N = plane.nadir_plane_xy()
+    H = plane.camera_height_mm
+    return N + (np.asarray(xy0, dtype=np.float64) - N) * ((H - np.asarray(height_mm, dtype=np.float64)) / H)[..., None] \
+        if np.ndim(height_mm) else N + (np.asarray(xy0, dtype=np.float64) - N) * ((H - float(height_mm)) / H)
+
+
+def to_plane_near(
+    camera: CameraModel, plane: PlanePose, points_px: np.ndarray, seed_xy0: np.ndarray, height_mm=0.0, iters: int = 3
+) -> np.ndarray:
+    """:func:`to_plane` for image points close to points whose plane positions (at
+    height 0) are known (``seed_xy0``): Newton steps on the forward projection (cheap)
+    instead of a fresh iterative undistortion; converges to machine precision in 2–3
+    steps for offsets of a few px."""
+    px = np.asarray(points_px, dtype=np.float64).reshape(-1, 2)
+    X = np.asarray(seed_xy0, dtype=np.float64).reshape(-1, 2).copy()
+    eps = 1e-3  # mm
+    for _ in range(iters):
+        u = project_plane_points(camera, plane, X, 0.0)
+        ux = project_plane_points(camera, plane, X + [eps, 0.0], 0.0)
+        uy = project_plane_points(camera, plane, X + [0.0, eps], 0.0)
+        a, c = (ux - u)[:, 0] / eps, (ux - u)[:, 1] / eps
+        b, d = (uy - u)[:, 0] / eps, (uy - u)[:, 1] / eps
+        r = px - u
+        det = a * d - b * c
+        X[:, 0] += (d * r[:, 0] - b * r[:, 1]) / det
+        X[:, 1] += (-c * r[:, 0] + a * r[:, 1]) / det
+    return lift(plane, X, height_mm)
 
 
 def paper_eq13(p_xy: np.ndarray, focal_xy: np.ndarray, fp_z: float, thickness_mm: float) -> np.ndarray:

@@ -115,6 +115,7 @@ def predict_wall_offset(
     m_px: np.ndarray,
     thickness_mm: float,
     kappa_m: np.ndarray | None = None,
+    xy0: np.ndarray | None = None,
 ) -> np.ndarray:
     """Signed normal offset (px, along the material normal ``m``) from the lower to the
     upper edge of a vertical wall at each image point: > 0 where the wall faces the
@@ -125,12 +126,13 @@ def predict_wall_offset(
     with the centre on the material side) the shifted curve crosses the normal at
     ``s = (2a + κ|v|²) / (1 + κa + sqrt(1 + κ²(a² - |v|²)))`` with ``a = v·m`` (exact
     for a circle); without the curvature term a tangential shift of a small hole's
-    crescent would be missed by ``|v_t|² / 2R``.
+    crescent would be missed by ``|v_t|² / 2R``.  ``xy0``: the points' plane positions
+    at height 0, if already known.
     """
     q = np.asarray(points_px, dtype=np.float64)
     if thickness_mm == 0 or len(q) == 0:
         return np.zeros(len(q))
-    X0 = backproject_to_plane(camera, plane, q, 0.0)
+    X0 = backproject_to_plane(camera, plane, q, 0.0) if xy0 is None else np.asarray(xy0, dtype=np.float64)
     v = project_plane_points(camera, plane, X0, thickness_mm) - q
     a = np.einsum("ij,ij->i", v, m_px)
     if kappa_m is None:
