@@ -83,7 +83,7 @@ def test_laser_calibration_from_simulated_gauge_heights():
 
 def test_fast_back_projection_matches_the_camera_model():
     from sheetgauge.core.camera import backproject_to_plane
-    from sheetgauge.core.thickness import lift, to_plane_near
+    from sheetgauge.core.thickness import lift, to_plane_fast, to_plane_near
     from sheetgauge.sim import SimStation
 
     st = SimStation.default()  # distortion and a tilted plane
@@ -96,3 +96,5 @@ def test_fast_back_projection_matches_the_camera_model():
     # Newton from nearby known points agrees with the full undistortion
     near = px + rng.normal(0, 3.0, px.shape)
     assert np.abs(to_plane_near(cam, plane, near, xy0, 4.0) - backproject_to_plane(cam, plane, near, 4.0)).max() < 1e-8
+    # and from the distortion-free ray alone
+    assert np.abs(to_plane_fast(cam, plane, px, 2.0) - backproject_to_plane(cam, plane, px, 2.0)).max() < 1e-8

@@ -35,7 +35,7 @@ from .camera import CameraModel, PlanePose, project_plane_points
 from .dimensions import Dimension, UncertaintyModel, auto_dimensions
 from .features import segment_contour
 from .fitting import FitError, fit_circle
-from .thickness import to_plane, to_plane_near
+from .thickness import to_plane, to_plane_fast, to_plane_near
 from .upper_edge import (
     METHODS,
     contour_frame,
@@ -422,7 +422,7 @@ def measure_part(
     t0 = time.perf_counter()
     # plane positions (height 0) of the contour points: every later back-projection
     # starts from these (Newton on the forward model, ``to_plane_near``)
-    X0_Q = to_plane(camera, plane, Q, 0.0) if mm_mode else None
+    X0_Q = to_plane_fast(camera, plane, Q, 0.0) if mm_mode else None
     if mm_mode and T_geo > 0:
         delta = predict_wall_offset(camera, plane, Q, mvec, T_geo, kap, xy0=X0_Q)
     else:
