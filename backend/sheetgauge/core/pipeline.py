@@ -34,7 +34,7 @@ import scipy.spatial  # noqa: F401  (imported once here, not inside a timed stag
 from .camera import CameraModel, PlanePose, project_plane_points
 from .dimensions import Dimension, UncertaintyModel, auto_dimensions
 from .features import segment_contour
-from .fitting import FitError, fit_circle
+from .fitting import FitError  # noqa: F401  (re-exported for callers catching fit errors)
 from .thickness import to_plane, to_plane_fast, to_plane_near
 from .upper_edge import (
     METHODS,
@@ -290,7 +290,7 @@ def _find_contours(g: np.ndarray, level: float, opt: MeasureOptions):
     return out
 
 
-def _check_thickness(g, Q, m, t, delta, pf, T, dark, bright, n_max: int = 120):
+def _check_thickness(g, Q, m, t, delta, pf, T, dark, bright, n_max: int = 90):
     """Is the thickness consistent with the wall crescents in the image?
 
     On the widest crescents (Δ > 1.5 σ) the double-step model is refitted with the
@@ -540,10 +540,10 @@ def measure_part(
             nC += 1
             cf = feats.circle
             cid = f"C{nC}"
-            try:
-                cpx = fit_circle(upper_px[sel][oki]).center
-            except FitError:
-                cpx = np.array([np.nan, np.nan])
+            if mm_mode:  # the image of the centre of the (upper) circle
+                cpx = project_plane_points(camera, plane, cf.center[None], T_proj)[0]
+            else:
+                cpx = cf.center
             circles.append({
                 "id": cid,
                 "contour_id": i,
