@@ -437,7 +437,7 @@ def crescent_scale(
     bright: float,
     *,
     ks=(0.55, 0.75, 1.0, 1.3, 1.7),
-    fs=tuple(np.linspace(0.05, 0.75, 6)),
+    fs=tuple(np.linspace(0.05, 0.75, 5)),
     half_len: float = 3.2,
     step: float = 0.7,
     lateral=(-0.5, 0.5),
@@ -534,7 +534,7 @@ def fit_edge_profiles(
             idx = np.flatnonzero(one)
             idx = idx[:: max(1, len(idx) // 300)]
             r = _solve(y[idx], s[idx], wgt[idx], delta[idx], two[idx], sigma[idx], nanG[idx],
-                       search=search, iters=20, sigma_free=True)
+                       search=search, iters=14, sigma_free=True)
             sigma[:] = float(np.median(r[1]))
         # the blur is the optics' (one sigma per call): fixing it makes every edge fit
         # a well-conditioned 1-D problem; a small sigma error does not move a
