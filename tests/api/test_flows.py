@@ -187,12 +187,19 @@ def test_trend_gives_points_oldest_first_and_cp_cpk(api):
 
 
 def insert_done_calibration(client) -> str:
+    """A finished calibration record (a camera 500 mm above the plane, 160 x 120 px)."""
+    result = {
+        "rms_reprojection_px": 0.05, "mean_reprojection_px": 0.04, "image_size": [160, 120],
+        "camera_matrix": [[800.0, 0.0, 79.5], [0.0, 800.0, 59.5], [0.0, 0.0, 1.0]],
+        "dist_coeffs": [0.0, 0.0, 0.0, 0.0, 0.0],
+        "plane": {"rvec": [0.0, 0.0, 0.0], "tvec": [0.0, 0.0, 500.0], "camera_height_mm": 500.0},
+        "mm_per_px": 0.625, "per_image": [{"name": "a", "points_found": 49}],
+    }
     with session_scope(sessions(client)) as s:
         sha = _insert_image(s)
         c = Calibration(
             target={"type": "circle_grid"}, images=[{"name": "a", "sha256": sha}] * 3,
-            plane_image={"name": "plane", "sha256": sha}, status="done",
-            result={"rms_reprojection_px": 0.05, "per_image": [{"name": "a", "points_found": 49}]},
+            plane_image={"name": "plane", "sha256": sha}, status="done", result=result,
         )
         s.add(c)
         s.flush()
@@ -212,6 +219,11 @@ def test_activation_makes_a_calibration_the_default_and_is_audited(api):
     assert r.status_code in (201, 202), r.text
     m = r.json()
     assert m["calibration_id"] == first and m["units"] == "mm"
+    done = wait_status(api, f"/api/v1/measurements/{m['id']}")
+    assert done["status"] == "done", done
+    # fronto-parallel camera 500 mm up, f = 800 px: x_mm = (u - 79.5) * 0.625
+    (hole,) = [c for c in done["features"]["circles"] if c.get("kind") == "hole"]
+    assert abs(hole["center"][0] - 0.3125) < 0.05 and abs(hole["center"][1] - 0.3125) < 0.05
     assert [a for a, _ in audit_actions(api, first)] == ["calibration.activate", "calibration.activate"]
     assert [a for a, _ in audit_actions(api, m["id"])] == ["measurement.create"]
 

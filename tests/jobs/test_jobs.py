@@ -65,12 +65,22 @@ def starts(marker) -> list[int]:
     return [int(x) for x in marker.read_text().split()] if marker.exists() else []
 
 
+def wait_started(marker, n: int = 1, timeout_s: float = 60) -> None:
+    """Until the task itself has begun (the job is 'running' from its claim, a moment before)."""
+    deadline = time.monotonic() + timeout_s
+    while len(starts(marker)) < n:
+        if time.monotonic() > deadline:
+            raise AssertionError(f"the task did not start {n} time(s) within {timeout_s} s")
+        time.sleep(0.02)
+
+
 def test_a_killed_worker_process_does_not_lose_its_job(live_server_factory, db_of, tmp_path, server_db_env):
     server = live_server_factory(SHEETGAUGE_WORKERS=1, **server_db_env)
     db = db_of(server)
     marker = tmp_path / "starts"
     job_id = db.submit_sleep(2.0, marker)
     running = db.wait(job_id, ("running",))
+    wait_started(marker)
     pid = running.worker_pid
     assert pid and pid != server.proc.pid
     os.kill(pid, signal.SIGKILL)
@@ -98,6 +108,7 @@ def test_a_killed_server_requeues_its_running_job_on_restart(live_server_factory
     marker = tmp_path / "starts"
     job_id = db.submit_sleep(3.0, marker)
     db.wait(job_id, ("running",))
+    wait_started(marker)
     server.kill()  # SIGKILL to the server and its workers: a crash / power cut
     time.sleep(0.3)
     assert db.job(job_id).status == "running"  # nobody was left to record anything
