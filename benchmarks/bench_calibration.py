@@ -88,6 +88,7 @@ def _measure(img_f: np.ndarray, true_c: np.ndarray, code: int, noise: float, dra
     """Max centre errors (radial, ellipse) over noise draws; decode success count."""
     rng = np.random.default_rng(seed)
     er, ee, ok, methods = [], [], 0, set()
+    ec = []
     for _ in range(draws):
         im = img_f + (rng.normal(0, noise * 255.0, img_f.shape).astype(np.float32) if noise > 0 else 0)
         im8 = np.clip(np.rint(im), 0, 255).astype(np.uint8)
@@ -99,6 +100,9 @@ def _measure(img_f: np.ndarray, true_c: np.ndarray, code: int, noise: float, dra
             methods.add(r.method)
             er.append(np.linalg.norm(np.array(r.center_px) - true_c))
             ee.append(np.linalg.norm(np.array(r.ellipse_center_px) - true_c))
+            if r.concentric_center_px is not None:
+                ec.append(np.linalg.norm(np.array(r.concentric_center_px) - true_c))
+    _measure.last_concentric = max(ec) if ec else float("nan")
     return (max(er) if er else float("nan")), (max(ee) if ee else float("nan")), ok, methods
 
 
@@ -123,11 +127,11 @@ def part_a() -> tuple[str, dict]:
         er, ee, ok, m = _measure(img, c, code, 0.0, 1, k)
         all_ok &= ok == 1
         worst_rad_9 = max(worst_rad_9, er if np.isfinite(er) else 9.9)
-        rows.append([f"{th:.1f}", code, f"{er:.4f}", f"{ee:.4f}", "< 0.05", "grows with angle", f"{ok}/1", ",".join(sorted(m))])
+        rows.append([f"{th:.1f}", code, f"{er:.4f}", f"{ee:.4f}", f"{_measure.last_concentric:.4f}", "< 0.05", "grows with angle", f"{ok}/1", ",".join(sorted(m))])
     lines.append("\n### Fig. 9: centre error vs rotation about y (radii 20/40/80 mm, no noise)\n")
     lines.append(
         md_table(
-            ["θ (rad)", "code", "radial (px)", "ellipse (px)", "paper radial", "paper ellipse", "decoded", "method"], rows
+            ["θ (rad)", "code", "radial (px)", "ellipse (px)", "concentric r² (px)", "paper radial", "paper ellipse", "decoded", "method"], rows
         )
     )
     summary["fig9_radial_max"] = worst_rad_9
@@ -142,9 +146,9 @@ def part_a() -> tuple[str, dict]:
         all_ok &= ok == 1
         if r >= 15:
             worst_rad_10 = max(worst_rad_10, er if np.isfinite(er) else 9.9)
-        rows.append([f"{r:.0f}", code, f"{er:.4f}", f"{ee:.4f}", "≈ 0.1" if r == 10 else "< 0.05", "grows with radius", f"{ok}/1"])
+        rows.append([f"{r:.0f}", code, f"{er:.4f}", f"{ee:.4f}", f"{_measure.last_concentric:.4f}", "≈ 0.1" if r == 10 else "< 0.05", "grows with radius", f"{ok}/1"])
     lines.append("\n### Fig. 10: centre error vs central radius r (ring 2r–4r, y 0.5 rad, no noise)\n")
-    lines.append(md_table(["r (mm)", "code", "radial (px)", "ellipse (px)", "paper radial", "paper ellipse", "decoded"], rows))
+    lines.append(md_table(["r (mm)", "code", "radial (px)", "ellipse (px)", "concentric r² (px)", "paper radial", "paper ellipse", "decoded"], rows))
     summary["fig10_radial_max_r15"] = worst_rad_10
     # Fig. 7: noise
     rows = []
@@ -157,25 +161,28 @@ def part_a() -> tuple[str, dict]:
     for k, s in enumerate(noises):
         nd = draws if s > 0 else 1
         er, ee, ok, m = _measure(img, c, 297, float(s), nd, 200 + k)
+        conc = _measure.last_concentric
         er6, _, ok6, _ = _measure(img6, c6, 1365, float(s), nd, 300 + k)
         n_ok += ok + ok6
         n_all += 2 * nd
         worst7[float(s)] = er
         rows.append(
-            [f"{s:.3f}", f"{s * 255:.2f}", f"{er:.4f}", f"{er6:.4f}", f"{ee:.4f}", "< 0.1 (at 0.05)" if s == 0.05 else "rises with noise", f"{ok + ok6}/{2 * nd}"]
+            [f"{s:.3f}", f"{s * 255:.2f}", f"{er:.4f}", f"{er6:.4f}", f"{ee:.4f}", f"{conc:.4f}", "< 0.1 (at 0.05)" if s == 0.05 else "rises with noise", f"{ok + ok6}/{2 * nd}"]
         )
     lines.append(
         f"\n### Fig. 7: centre error vs noise (radii 20/40/80 mm, y 0.5 rad; maximum over {draws} draws)\n"
     )
     lines.append(
         md_table(
-            ["noise σ (full scale)", "σ (grey levels)", "radial max, code 297 (8 edges) (px)", "radial max, code 1365 (12 edges) (px)", "ellipse max (px)", "paper radial", "decoded"],
+            ["noise σ (full scale)", "σ (grey levels)", "radial max, code 297 (8 edges) (px)", "radial max, code 1365 (12 edges) (px)", "ellipse max (px)", "concentric r² max, code 297 (px)", "paper radial", "decoded"],
             rows,
         )
     )
     lines.append(
         "\nThe radial centre's noise error is set by the edge length and the number of radial edges (the paper does not "
-        "say which code its Fig. 7 used); it shows no bias under noise (mean over 30 draws at σ = 0.02: < 0.005 px)."
+        "say which code its Fig. 7 used); it shows no bias under noise (mean over 30 draws at σ = 0.02: < 0.005 px). "
+        "'concentric r²' (beyond the paper) extrapolates the centres of the ellipses fitted to the central circle and "
+        "to the ring's inner and outer boundary arcs to radius 0 (the ellipse-centre offset grows as r² to first order)."
     )
     summary["fig7_worst"] = worst7
     summary["all_decoded"] = bool(all_ok) and n_ok == n_all

@@ -80,6 +80,9 @@ class CodedTarget:
     # (radius / centre radius, Ellipse, weight = 1 / centre variance in edge-point
     # variances; the full central circle's is n_center_points / 4)
     ring_ellipses: tuple = field(default=(), repr=False)
+    # beyond paper 001: the three concentric circles' ellipse centres extrapolated to
+    # radius 0 (the perspective offset of an ellipse centre grows as r² to first order)
+    concentric_center_px: tuple[float, float] | None = None
 
     def to_dict(self) -> dict:
         return {
@@ -90,6 +93,9 @@ class CodedTarget:
             "n_radial_edges": int(self.n_radial_edges),
             "radial_residual_px": None if not np.isfinite(self.radial_residual_px) else float(self.radial_residual_px),
             "contrast": float(self.contrast),
+            "concentric_center_px": None
+            if self.concentric_center_px is None
+            else [float(self.concentric_center_px[0]), float(self.concentric_center_px[1])],
         }
 
 
@@ -467,6 +473,24 @@ def _radial_edges(
     return edges
 
 
+def _concentric_center(e: Ellipse, n_center: int, rings: tuple) -> tuple[float, float] | None:
+    """Centre of the target from its three concentric circles without a pose: the
+    offset of an ellipse centre from the projected circle centre grows with the
+    circle's radius squared (to first order in radius / distance), so the centres
+    ``c(r)`` are fitted by ``c0 + β r²`` (weights: inverse centre variances) and
+    ``c0`` is the projected centre."""
+    if len(rings) < 2:
+        return None
+    r2 = np.array([1.0] + [rr * rr for rr, _, _ in rings])
+    C = np.array([e.center] + [el.center for _, el, _ in rings])
+    w = np.sqrt(np.array([max(n_center, 4) / 4.0] + [wt for _, _, wt in rings]))
+    if np.any(w <= 0):
+        return None
+    A = np.column_stack([np.ones_like(r2), r2])
+    sol = np.linalg.lstsq(A * w[:, None], C * w[:, None], rcond=None)[0]
+    return float(sol[0, 0]), float(sol[0, 1])
+
+
 def _ring_boundary_ellipses(img: np.ndarray, e: Ellipse, ri: float, ro: float, dec: _Decoded) -> tuple:
     """Sub-pixel ellipses of the ring's inner and outer boundaries, fitted to the arcs
     of the bright sectors (away from their radial edges). Their centres are further
@@ -551,7 +575,8 @@ def detect_coded_targets(
     radial-edge centre (``method = "radial"``) where it could be computed, else the
     central ellipse's centre (``method = "ellipse"``). With ``ring_fits`` the ring's
     inner and outer boundaries are fitted too (``ring_ellipses``; calibration uses
-    them as further, bias-corrected estimates of the centre).
+    them as further, bias-corrected estimates of the centre), and
+    ``concentric_center_px`` extrapolates the three ellipse centres to radius 0.
     """
     ri, ro = float(ring_inner_ratio), float(ring_outer_ratio)
     if not 1.0 < ri < ro:
@@ -580,7 +605,8 @@ def detect_coded_targets(
             continue
         if e0.b < min_center_radius_px * 0.5 or e0.a / e0.b > 10:
             continue
-        if not 0.8 < area / (np.pi * e0.a * e0.b) < 1.2:
+        # the contour runs through the boundary pixels' centres: about half a pixel inside the mask
+        if not 0.8 < area / (np.pi * (e0.a + 0.5) * (e0.b + 0.5)) < 1.2:
             continue
         # quick ring-presence test before the sub-pixel work
         dec0 = _decode(img, _affine_map(e0), ri, ro, mc)
@@ -615,6 +641,7 @@ def detect_coded_targets(
                     center, method = c_rad, "radial"
             except (ValueError, np.linalg.LinAlgError):
                 pass
+        rings = _ring_boundary_ellipses(img, e, ri, ro, dec) if ring_fits else ()
         found.append(
             CodedTarget(
                 code=int(code),
@@ -627,7 +654,8 @@ def detect_coded_targets(
                 contrast=dec.contrast,
                 bits=dec.bits,
                 n_center_points=int(n_center),
-                ring_ellipses=_ring_boundary_ellipses(img, e, ri, ro, dec) if ring_fits else (),
+                ring_ellipses=rings,
+                concentric_center_px=_concentric_center(e, int(n_center), rings),
             )
         )
     # one target per code: duplicates mean a misread somewhere; keep none of them
