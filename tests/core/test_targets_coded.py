@@ -114,3 +114,25 @@ def test_rotated_target_reads_the_same_code():
         board = CodedBoardPattern(((597, 0.0, 0.0),), 10.0, 20.0, 40.0, rotation_deg=(rot,))
         img = coded_board_image(cam, look_at_pose((0, 0), 800, 25, 40, 0), board, noise_sigma=1.0)
         assert [t.code for t in detect_coded_targets(img)] == [597]
+
+
+def test_small_targets_at_60_degrees_still_decode_and_concentric_centre_is_unbiased():
+    # 2.5/5/10 mm targets at ~3.3 px/mm (paper 000's station), tilted 60 degrees: the
+    # central circles are about 8 x 4 px
+    cam = CameraModel.from_focal(28.0, 0.0055, (800, 600))
+    from sheetgauge.core.targets.board import grid_layout_of_codes
+
+    board = CodedBoardPattern(grid_layout_of_codes(3, 4, 40.0))
+    pose = look_at_pose((60.0, 40.0), 1545.0, 60.0, 80.0, -15.0)
+    img = coded_board_image(cam, pose, board, noise_sigma=1.0, supersample=4)
+    found = detect_coded_targets(img)
+    truth = {c: project_plane_points(cam, pose, np.array([[x, y]]))[0] for c, x, y in board.targets}
+    assert {t.code for t in found} <= set(truth) and len(found) >= 11
+    # large target, moderate tilt: the r^2 extrapolation of the three circles' centres
+    cam2 = CameraModel.from_focal(800 * 0.01, 0.01, (480, 480))
+    big = CodedBoardPattern(((1365, 0.0, 0.0),), 20.0, 40.0, 80.0)
+    pose2 = look_at_pose((0.0, 0.0), 800.0, 30.0, 0.0, 0.0)
+    (t,) = detect_coded_targets(coded_board_image(cam2, pose2, big, noise_sigma=0.5, blur_sigma_px=0.9))
+    true = project_plane_points(cam2, pose2, np.zeros((1, 2)))[0]
+    assert t.concentric_center_px is not None
+    assert np.hypot(*(np.array(t.concentric_center_px) - true)) < 0.03 < np.hypot(*(np.array(t.ellipse_center_px) - true))
