@@ -240,13 +240,14 @@ def main() -> None:
         f"\nL5 range over Tc = 130…200: per_point {np.ptp(s_pp) * 1e3:.2f} µm, distance_mean {np.ptp(s_dm) * 1e3:.2f} µm "
         f"(goal < 5 µm); L4 per_point {np.ptp(s_l4) * 1e3:.2f} µm."
     )
+    stage_line = "Median stage times (wall, ms): " + ", ".join(f"{k} {v:.0f}" for k, v in med.items()) + "."
+    goal = "met" if np.median(times) <= 200 else "not met"
     body.append(
-        f"\n### Speed (3296 × 2472, decoded image, 2 shared cores)\n\nFull mm measurement with a part program: "
-        f"median {np.median(times):.0f} ms wall of {len(times)} (min {np.min(times):.0f}), {np.median(cpu):.0f} ms CPU "
-        f"(process time, all threads: the wall time on this shared machine is inflated by the other jobs); "
-        f"pixel mode median {np.median(times_px):.0f} ms. "
-        "Median stage times (wall, ms): " + ", ".join(f"{k} {v:.0f}" for k, v in med.items()) + ". Goal 200 ms: **not met**"
-        if np.median(cpu) > 200 else "Median stage times (wall, ms): " + ", ".join(f"{k} {v:.0f}" for k, v in med.items()) + ". Goal 200 ms."
+        f"\n### Speed (3296 × 2472, decoded image, 2 shared cores)\n\nFull mm measurement with a part program "
+        f"(edges, upper edges, thickness, features, dimensions, check): median {np.median(times):.0f} ms wall of "
+        f"{len(times)} (min {np.min(times):.0f}), {np.median(cpu):.0f} ms CPU (process time, all threads; the wall "
+        f"time on this shared machine varies with the other jobs); pixel mode median {np.median(times_px):.0f} ms. "
+        f"{stage_line} Goal ≤ 200 ms median: **{goal}**."
     )
     body.append("\nFeatures not found: " + (", ".join(MISSING) if MISSING else "none") + ".")
     body.append(f"\nTotal benchmark time {time.time() - t_start:.0f} s{' (quick mode)' if QUICK else ''}.")
