@@ -12,7 +12,10 @@ Uncertainty (GUM, standard uncertainty ``u``, coverage k = 1):
 ``u² = u_fit² + u_cal² + u_T²`` with
 
 * ``u_fit`` from the fits' covariances (edge noise: the residuals of every fit, see
-  ``core.fitting``), propagated to the dimension to first order;
+  ``core.fitting``), propagated to the dimension to first order, plus, where a wall
+  crescent is narrower than the blur, the effect of the wall grey's standard error
+  (``core.upper_edge``: the merged step's position depends on it; correlated over all
+  holes);
 * ``u_cal = sqrt(2) σ_pos + L σ_scale``: ``σ_scale`` the relative scale uncertainty
   of the calibration (from the focal lengths' standard deviations) and ``σ_pos`` its
   point registration (mean reprojection error in mm), both from the calibration
@@ -157,15 +160,33 @@ def _line_distance(l1, l2):
     return dist, u
 
 
-def auto_dimensions(circles, lines, outer_xy, *, model: UncertaintyModel, min_parallel_gap: float = 1.0) -> list[Dimension]:
+def wall_u_diameter(wall, cid) -> float:
+    """Standard uncertainty a diameter gets from the wall's share of merged edges."""
+    if not wall or cid not in wall[0]:
+        return 0.0
+    return 2.0 * abs(wall[0][cid][1]) * wall[1]
+
+
+def wall_u_distance(wall, ca, cb, e) -> float:
+    """... and a centre distance along the unit vector ``e`` (the holes' shifts are
+    correlated: one wall share for all)."""
+    if not wall or ca not in wall[0] or cb not in wall[0]:
+        return 0.0
+    return abs(float((wall[0][cb][0] - wall[0][ca][0]) @ e)) * wall[1]
+
+
+def auto_dimensions(circles, lines, outer_xy, *, model: UncertaintyModel, min_parallel_gap: float = 1.0,
+                    wall=None) -> list[Dimension]:
     """The automatic dimension set (see the module docstring).
 
     ``circles``: list of (id, CircleFit); ``lines``: list of (id, LineFit);
-    ``outer_xy``: (N, 2) upper-edge points of the outer contour (or None).
+    ``outer_xy``: (N, 2) upper-edge points of the outer contour (or None);
+    ``wall``: ({circle id: (centre shift (2,), radius shift) per unit wall share},
+    standard error of the wall share) where thin crescents merged with their edge.
     """
     dims: list[Dimension] = []
     for cid, c in circles:
-        u_fit = 2.0 * float(c.radius_se)
+        u_fit = float(np.hypot(2.0 * float(c.radius_se), wall_u_diameter(wall, cid)))
         dims.append(Dimension(f"{cid}.diameter", 2.0 * c.radius, "diameter", (cid,), uncertainty=model.length(2 * c.radius, u_fit), u_fit=u_fit))
     n = len(circles)
     if n >= 2:
@@ -180,6 +201,8 @@ def auto_dimensions(circles, lines, outer_xy, *, model: UncertaintyModel, min_pa
         for i, j in sorted(pairs):
             (ia, ca), (ib, cb) = circles[i], circles[j]
             L, u = _circle_distance(ca, cb)
+            e = (cb.center - ca.center) / max(L, 1e-12)
+            u = float(np.hypot(u, wall_u_distance(wall, ia, ib, e)))
             dims.append(Dimension(f"{ia}-{ib}.distance", L, "center_distance", (ia, ib), uncertainty=model.length(L, u), u_fit=u))
     if outer_xy is not None and len(outer_xy) >= 3:
         P = np.asarray(outer_xy, dtype=np.float64)

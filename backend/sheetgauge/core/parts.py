@@ -54,7 +54,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .dimensions import Dimension, UncertaintyModel, _circle_distance, _line_distance
+from .dimensions import Dimension, UncertaintyModel, _circle_distance, _line_distance, wall_u_diameter, wall_u_distance
 
 __all__ = ["PartProgramError", "PartProgram", "NominalLine", "NominalArc", "NominalHole", "part_from_dxf", "evaluate_part"]
 
@@ -631,6 +631,7 @@ def evaluate_part(
     thickness_mm: float | None = None,
     gate_mm: float = 2.0,
     corner_gap_mm: float = 1.0,
+    wall=None,
 ) -> PartEvaluation:
     """Align a measurement to ``part``, match features, check every dimension.
 
@@ -731,8 +732,11 @@ def evaluate_part(
                 feats = tuple(ids[r] for r in pd.refs)
                 if pd.kind == "diameter":
                     value, u = 2 * fs[0].radius, 2 * fs[0].radius_se
+                    u = float(np.hypot(u, wall_u_diameter(wall, feats[0])))
                 else:
                     value, u = _circle_distance(fs[0], fs[1])
+                    e = (fs[1].center - fs[0].center) / max(value, 1e-12)
+                    u = float(np.hypot(u, wall_u_distance(wall, feats[0], feats[1], e)))
         else:
             miss = [r for r in pd.refs if r not in line_match]
             if miss:

@@ -318,7 +318,11 @@ def _merge_profiles(a, b, sel):
 
     out = {}
     for f in fields(a):
-        v = np.array(getattr(a, f.name), copy=True)
+        va = getattr(a, f.name)
+        if np.ndim(va) == 0:  # scalars (the wall share's error): the later pass's
+            out[f.name] = getattr(b, f.name)
+            continue
+        v = np.array(va, copy=True)
         v[sel] = getattr(b, f.name)
         out[f.name] = v
     return replace(a, **out)
@@ -378,6 +382,7 @@ def measure_part(
     T_geo = T if (T is not None and mm_mode) else 0.0
     T_proj = T_geo if opt.thickness_correction else 0.0
     thickness_check = None
+    wall_share_se = 0.0
 
     # 1. prepare
     t0 = time.perf_counter()
@@ -463,6 +468,7 @@ def measure_part(
         s_low = np.where(visible, pf.s0, np.nan)
         ok = pf.ok & ~border
         sigma = pf.sigma
+        wall_share_se = float(pf.wall_share_se)
     else:
         from .edges import detect_edges
         from scipy.spatial import cKDTree
@@ -511,6 +517,7 @@ def measure_part(
     contours: list[MeasuredContour] = []
     circles, arcs, lines = [], [], []
     circle_fits, line_fits = [], []
+    wall_sens: dict = {}
     outer_xy = None
     nC = nA = nL = 0
     r6 = lambda v: [round(float(x), 6) for x in v]  # noqa: E731
@@ -557,6 +564,17 @@ def measure_part(
                 "kind": kind,
             })
             circle_fits.append((cid, cf))
+            if mm_mode and visible[sel].any():
+                # how the circle moves per unit error of the wall's share w: every
+                # visible point shifts by -Δ along its material normal (radially)
+                P_up = upper_px[sel][oki]
+                n_img = P_up - P_up.mean(axis=0)
+                n_img /= np.maximum(np.linalg.norm(n_img, axis=1, keepdims=True), 1e-12)
+                sgn = np.sign(np.einsum("ij,ij->i", mvec[sel][oki], n_img))
+                shift = -np.where(visible[sel][oki], delta[sel][oki], 0.0) * sgn * scale  # mm, along +n
+                n_pl = xi[oki] - cf.center
+                n_pl /= np.maximum(np.linalg.norm(n_pl, axis=1, keepdims=True), 1e-12)
+                wall_sens[cid] = (2.0 * np.mean(shift[:, None] * n_pl, axis=0), float(np.mean(shift)))
         for seg in feats.segments:
             if seg.kind == "arc":
                 nA += 1
@@ -595,6 +613,7 @@ def measure_part(
 
     # 6. dimensions
     t0 = time.perf_counter()
+    wall = (wall_sens, wall_share_se) if (wall_sens and wall_share_se > 0) else None
     model = opt.uncertainty
     if model is None and opt.calibration_record is not None:
         from .dimensions import calibration_uncertainty
@@ -608,13 +627,14 @@ def measure_part(
     if part is not None and not mm_mode:
         warnings.append("the part program is not checked in pixel mode (no calibration): lengths are in px")
     if part is None or not mm_mode:
-        dims = auto_dimensions(circle_fits, line_fits, outer_xy, model=model)
+        dims = auto_dimensions(circle_fits, line_fits, outer_xy, model=model, wall=wall)
     else:
         from .parts import evaluate_part
 
         # the wall's apparent width widens the zone a sharp corner disturbs
         gap = 1.0 + float(np.percentile(np.abs(delta), 99)) * scale if len(delta) else 1.0
-        ev = evaluate_part(part, circle_fits, line_fits, outer_xy, model=model, thickness_mm=T, corner_gap_mm=gap)
+        ev = evaluate_part(part, circle_fits, line_fits, outer_xy, model=model, thickness_mm=T, corner_gap_mm=gap,
+                           wall=wall)
         dims, verdict, alignment, profile = ev.dimensions, ev.verdict, ev.alignment, ev.profile
         warnings.extend(ev.warnings)
     timings["dimensions"] = (time.perf_counter() - t0) * 1e3

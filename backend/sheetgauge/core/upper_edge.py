@@ -218,6 +218,7 @@ class ProfileFit:
     dark: np.ndarray
     rms: np.ndarray
     ok: np.ndarray
+    wall_share_se: float = 0.0  # standard error of the wall's share w = (G - D)/(B - D)
 
 
 def _gather(image, q, m, t, s_lo, s_hi, step, lateral, kappa_m=None):
@@ -527,6 +528,7 @@ def fit_edge_profiles(
     B = np.zeros(n)
     rms = np.zeros(n)
     nanG = np.full(n, np.nan)
+    wall_share_se = 0.0
     one = ~two
     if one.any():
         if fit_sigma:
@@ -560,7 +562,13 @@ def fit_edge_profiles(
             f1 = _vertex(fs, e1)
             fs2 = f1 + np.linspace(-1.0, 1.0, wall_search[1]) * (fs[1] - fs[0]) * 0.5
             e2 = _stacked_sse(sub, dk + fs2 * (br - dk), search)
-            wall_grey = dk + _vertex(fs2, e2) * (br - dk)
+            f_hat = _vertex(fs2, e2)
+            wall_grey = dk + f_hat * (br - dk)
+            # its standard error from the curvature of the pooled residual (profile
+            # likelihood; e is a sum of per-point mean squares, so the noise is e/n)
+            cq = np.polyfit(fs2, e2, 2)
+            if cq[0] > 0:
+                wall_share_se = float(np.sqrt(max(float(e2.min()), 0.0) / len(idx) / cq[0]))
         Gv = np.full(int(two.sum()), float(wall_grey))
         r = _solve(y[two], s[two], wgt[two], delta[two], two[two], sigma[two], Gv,
                    search=search, iters=iters, sigma_free=False)
@@ -574,7 +582,7 @@ def fit_edge_profiles(
         & (contrast > 6 * rms)
         & (wgt.sum(axis=1) >= 0.8 * expected)
     )
-    return ProfileFit(out_s0, delta, sigma, B, G, D, rms, ok)
+    return ProfileFit(out_s0, delta, sigma, B, G, D, rms, ok, wall_share_se)
 
 
 def distance_mean_offset(P: np.ndarray, Q: np.ndarray, m_q: np.ndarray | None = None) -> tuple[float, float]:
