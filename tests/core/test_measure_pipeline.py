@@ -199,3 +199,26 @@ def test_full_size_paper_part_5mm_meets_the_goal():
     for n in ("dA", "dC", "dF", "dO"):
         assert abs(by[n].value - truth.dimensions[n]) < 0.015, n
     assert r.verdict == "pass"
+
+
+def test_reported_uncertainty_covers_the_errors(thick):
+    """Each hole diameter and centre distance lies within 3 standard uncertainties (+1 µm)
+    of the truth (edge noise and wall-grey terms; no calibration error here)."""
+    img, truth = thick
+    r = measure_part(img, camera=truth.camera(), plane=truth.plane(), thickness_mm=5.0)
+    m = {c["id"]: c for c in r.circles}
+    name_of = {cid: n for n, c in _match(r.circles, truth).items() for cid in [c["id"]]}
+    tc = {c.name: c for c in truth.circles}
+    checked = 0
+    for d in r.dimensions:
+        if d.kind == "diameter":
+            t = tc[name_of[d.features[0]]].diameter_mm
+        elif d.kind == "center_distance":
+            a, b = (np.array(tc[name_of[f]].center_mm) for f in d.features)
+            t = float(np.hypot(*(a - b)))
+        else:
+            continue
+        assert d.uncertainty > 0
+        assert abs(d.value - t) <= 3 * d.uncertainty + 0.001, (d.name, d.value - t, d.uncertainty)
+        checked += 1
+    assert checked == 4 + 6 and len(m) == 4
