@@ -84,6 +84,11 @@ def render_p001(R, rc, ri, ro, code, f=800.0, u0=400.0, v0=400.0, T=(0, 0, 800.0
 CODES = [297, 5, 21, 85, 341, 1365, 603, 925, 111, 1471, 43, 173, 747]
 
 
+def _f(x: float) -> str:
+    """4 decimals, or a dash where the estimate was not available."""
+    return f"{x:.4f}" if np.isfinite(x) else "—"
+
+
 def _measure(img_f: np.ndarray, true_c: np.ndarray, code: int, noise: float, draws: int, seed: int):
     """Max centre errors (radial, ellipse) over noise draws; decode success count."""
     rng = np.random.default_rng(seed)
@@ -127,7 +132,7 @@ def part_a() -> tuple[str, dict]:
         er, ee, ok, m = _measure(img, c, code, 0.0, 1, k)
         all_ok &= ok == 1
         worst_rad_9 = max(worst_rad_9, er if np.isfinite(er) else 9.9)
-        rows.append([f"{th:.1f}", code, f"{er:.4f}", f"{ee:.4f}", f"{_measure.last_concentric:.4f}", "< 0.05", "grows with angle", f"{ok}/1", ",".join(sorted(m))])
+        rows.append([f"{th:.1f}", code, f"{er:.4f}", f"{ee:.4f}", _f(_measure.last_concentric), "< 0.05", "grows with angle", f"{ok}/1", ",".join(sorted(m))])
     lines.append("\n### Fig. 9: centre error vs rotation about y (radii 20/40/80 mm, no noise)\n")
     lines.append(
         md_table(
@@ -146,7 +151,7 @@ def part_a() -> tuple[str, dict]:
         all_ok &= ok == 1
         if r >= 15:
             worst_rad_10 = max(worst_rad_10, er if np.isfinite(er) else 9.9)
-        rows.append([f"{r:.0f}", code, f"{er:.4f}", f"{ee:.4f}", f"{_measure.last_concentric:.4f}", "≈ 0.1" if r == 10 else "< 0.05", "grows with radius", f"{ok}/1"])
+        rows.append([f"{r:.0f}", code, f"{er:.4f}", f"{ee:.4f}", _f(_measure.last_concentric), "≈ 0.1" if r == 10 else "< 0.05", "grows with radius", f"{ok}/1"])
     lines.append("\n### Fig. 10: centre error vs central radius r (ring 2r–4r, y 0.5 rad, no noise)\n")
     lines.append(md_table(["r (mm)", "code", "radial (px)", "ellipse (px)", "concentric r² (px)", "paper radial", "paper ellipse", "decoded"], rows))
     summary["fig10_radial_max_r15"] = worst_rad_10
@@ -167,7 +172,7 @@ def part_a() -> tuple[str, dict]:
         n_all += 2 * nd
         worst7[float(s)] = er
         rows.append(
-            [f"{s:.3f}", f"{s * 255:.2f}", f"{er:.4f}", f"{er6:.4f}", f"{ee:.4f}", f"{conc:.4f}", "< 0.1 (at 0.05)" if s == 0.05 else "rises with noise", f"{ok + ok6}/{2 * nd}"]
+            [f"{s:.3f}", f"{s * 255:.2f}", f"{er:.4f}", f"{er6:.4f}", f"{ee:.4f}", _f(conc), "< 0.1 (at 0.05)" if s == 0.05 else "rises with noise", f"{ok + ok6}/{2 * nd}"]
         )
     lines.append(
         f"\n### Fig. 7: centre error vs noise (radii 20/40/80 mm, y 0.5 rad; maximum over {draws} draws)\n"
@@ -182,7 +187,9 @@ def part_a() -> tuple[str, dict]:
         "\nThe radial centre's noise error is set by the edge length and the number of radial edges (the paper does not "
         "say which code its Fig. 7 used); it shows no bias under noise (mean over 30 draws at σ = 0.02: < 0.005 px). "
         "'concentric r²' (beyond the paper) extrapolates the centres of the ellipses fitted to the central circle and "
-        "to the ring's inner and outer boundary arcs to radius 0 (the ellipse-centre offset grows as r² to first order)."
+        "to the ring's inner and outer boundary arcs to radius 0 (the ellipse-centre offset grows as r² to first order); "
+        "'—' where a ring boundary could not be fitted (too few bright arc points, or its size off by > 20 % from the "
+        "central ellipse's scaled one under strong perspective)."
     )
     summary["fig7_worst"] = worst7
     summary["all_decoded"] = bool(all_ok) and n_ok == n_all
