@@ -152,6 +152,14 @@ class CaptureOut(MeasurementSchema):
     capture: dict[str, Any] = Field(description="what the station did: thickness source, laser spot, timings, warnings")
 
 
+def _part_thickness_for_capture(session: Session, calibration_id: str | None, part_id: str | None) -> float | None:
+    """Refuse a wrong calibration or part before any device moves; the part's thickness."""
+    _, part = _resolve(session, calibration_id, part_id)
+    part_t = part_thickness(part.program) if part is not None else None
+    session.rollback()  # no transaction open while the devices work
+    return part_t
+
+
 def _resolve(session: Session, calibration_id: str | None, part_id: str | None) -> tuple[Calibration | None, Part | None]:
     """The calibration and part a measurement would use (same rules as POST /measurements)."""
     if calibration_id == "none":
@@ -194,9 +202,9 @@ async def post_capture(
     serial = clean_text(body.serial_number, "serial_number")
     station = get_station(request)
     # everything that can be refused without touching a device is refused first
-    _, part = _resolve(session, body.calibration_id, body.part_id)
-    part_t = part_thickness(part.program) if part is not None else None
-    session.rollback()  # no transaction open while the devices work
+    # the database is blocking I/O: keep it off the event loop (a SQLite lock wait there
+    # would stall every other request)
+    part_t = await run_in_threadpool(_part_thickness_for_capture, session, body.calibration_id, body.part_id)
     if body.thickness_mm is not None:
         source, thickness = "given", float(body.thickness_mm)
     elif part_t is not None:
@@ -249,20 +257,29 @@ async def post_capture(
         spot_img = await ingest_image(state, await run_in_threadpool(encode_grey_png, frames.spot), "spot frame")
     capture["backlit_sha256"] = backlit_img.sha256
     capture["spot_sha256"] = spot_img.sha256 if spot_img else None
-    m = create_measurement(state, session, principal, backlit_img, calibration_id=body.calibration_id,
-                           thickness_mm=thickness, thickness_source=record_source if thickness is not None else None,
-                           part_id=body.part_id, serial_number=serial, station=station.name, laser_image=spot_img)
-    audit.record(session, actor=principal.name, actor_role=principal.role, action="measurement.capture",
-                 object_type="measurement", object_id=m.id,
-                 details={"station": station.name, "thickness_source": source, "thickness_mm": thickness,
-                          "laser_calibration_id": capture.get("laser_calibration_id"),
-                          "warnings": capture["warnings"]})
-    session.commit()
-    session.close()
-    rec = await wait_for_record(state, Measurement, m.id, state.settings.sync_wait_s)
-    with state.sessions() as s:
-        rec = s.get(Measurement, rec.id)
-        out = measurement_dict(rec, job_attempts(s, rec.id))
+    def store() -> str:
+        m = create_measurement(state, session, principal, backlit_img, calibration_id=body.calibration_id,
+                               thickness_mm=thickness,
+                               thickness_source=record_source if thickness is not None else None,
+                               part_id=body.part_id, serial_number=serial, station=station.name,
+                               laser_image=spot_img)
+        audit.record(session, actor=principal.name, actor_role=principal.role, action="measurement.capture",
+                     object_type="measurement", object_id=m.id,
+                     details={"station": station.name, "thickness_source": source, "thickness_mm": thickness,
+                              "laser_calibration_id": capture.get("laser_calibration_id"),
+                              "warnings": capture["warnings"]})
+        session.commit()
+        session.close()
+        return m.id
+
+    def load(record_id: str):
+        with state.sessions() as s:
+            rec = s.get(Measurement, record_id)
+            return rec, measurement_dict(rec, job_attempts(s, rec.id))
+
+    m_id = await run_in_threadpool(store)
+    rec = await wait_for_record(state, Measurement, m_id, state.settings.sync_wait_s)
+    rec, out = await run_in_threadpool(load, rec.id)
     out["capture"] = capture
     status = 201 if rec.status in ("done", "failed") else 202
     return JSONResponse(jsonable_encoder(out), status_code=status, headers={"Location": f"/api/v1/measurements/{rec.id}"})

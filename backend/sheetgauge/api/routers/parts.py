@@ -7,6 +7,7 @@ from typing import Annotated, Any
 
 from fastapi import Depends, File, Form, Path, UploadFile
 from sqlalchemy import select
+from starlette.concurrency import run_in_threadpool
 
 from sheetgauge.api.auth import Principal, require_roles
 from sheetgauge.api.deps import DbSession, State
@@ -71,30 +72,41 @@ async def post_part(
     has_dxf = hasattr(dxf, "read")
     if has_dxf == bool(program):
         raise ApiError(422, "missing_field", "send exactly one of 'dxf' (a file) or 'program' (JSON text)")
-    dxf_sha = None
     if has_dxf:
         data = await read_upload(state, dxf, "dxf")
-        parts = _parts_module()
-        try:
-            prog = jsonable(parts.part_from_dxf(data).to_dict())
-        except (ValueError, TypeError, KeyError) as exc:
-            raise ApiError(422, "invalid_dxf", f"the DXF file cannot be used: {exc}") from None
-        if thickness is not None:
-            prog["thickness_mm"] = thickness
-        prog = validate_program(prog, name)
-        dxf_sha = state.images.put(data, "dxf")
-        source = "dxf"
-    else:
-        try:
-            raw = json.loads(program)
-        except json.JSONDecodeError as exc:
-            raise ApiError(422, "invalid_part_program", f"'program' is not valid JSON: {exc.msg}") from None
-        if not isinstance(raw, dict):
-            raise ApiError(422, "invalid_part_program", "'program' must be a JSON object")
-        if thickness is not None:
-            raw = {**raw, "thickness_mm": thickness}
-        prog = validate_program(raw, name)
-        source = "json"
+        # DXF parsing is CPU work and the database is blocking I/O: both run off the
+        # event loop, or one request's SQLite lock wait would stall every other request.
+        return await run_in_threadpool(_create_from_dxf, state, session, principal, name, data, thickness)
+    return await run_in_threadpool(_create_from_json, session, principal, name, program, thickness)
+
+
+def _create_from_dxf(state, session, principal: Principal, name: str, data: bytes, thickness: float | None) -> dict:
+    parts = _parts_module()
+    try:
+        prog = jsonable(parts.part_from_dxf(data).to_dict())
+    except (ValueError, TypeError, KeyError) as exc:
+        raise ApiError(422, "invalid_dxf", f"the DXF file cannot be used: {exc}") from None
+    if thickness is not None:
+        prog["thickness_mm"] = thickness
+    prog = validate_program(prog, name)
+    dxf_sha = state.images.put(data, "dxf")
+    return _store_part(session, principal, name, prog, "dxf", dxf_sha)
+
+
+def _create_from_json(session, principal: Principal, name: str, program: str, thickness: float | None) -> dict:
+    try:
+        raw = json.loads(program)
+    except json.JSONDecodeError as exc:
+        raise ApiError(422, "invalid_part_program", f"'program' is not valid JSON: {exc.msg}") from None
+    if not isinstance(raw, dict):
+        raise ApiError(422, "invalid_part_program", "'program' must be a JSON object")
+    if thickness is not None:
+        raw = {**raw, "thickness_mm": thickness}
+    prog = validate_program(raw, name)
+    return _store_part(session, principal, name, prog, "json", None)
+
+
+def _store_part(session, principal: Principal, name: str, prog: dict, source: str, dxf_sha: str | None) -> dict:
     p = Part(name=name, program=prog, source=source, dxf_sha256=dxf_sha, created_by=principal.name)
     session.add(p)
     session.flush()
