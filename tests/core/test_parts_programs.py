@@ -74,7 +74,13 @@ def test_bad_programs_are_rejected_clearly():
         PartProgram.from_dict({"name": "x", "holes": [{"name": "A", "center": [0, 0], "diameter": 5}],
                                "dimensions": [{"name": "d", "kind": "volume", "refs": ["A"]}]})
     with pytest.raises(PartProgramError, match="no hole"):
+        PartProgram.from_dict({"name": "x", "holes": [{"name": "A", "center": [0, 0], "diameter": 5}],
+                               "dimensions": [{"name": "d", "kind": "diameter", "refs": ["Z"]}]})
+    with pytest.raises(PartProgramError, match="needs an outer contour"):
         PartProgram.from_dict({"name": "x", "dimensions": [{"name": "d", "kind": "diameter", "refs": ["Z"]}]})
+    with pytest.raises(PartProgramError, match="unknown field.*'tolerance'"):
+        PartProgram.from_dict({"name": "x", "holes": [{"name": "A", "center": [0, 0], "diameter": 5}],
+                               "tolerance": 0.1})
     with pytest.raises(PartProgramError, match="diameter"):
         PartProgram.from_dict({"name": "x", "holes": [{"name": "A", "center": [0, 0], "diameter": -1}]})
     with pytest.raises(ValueError):

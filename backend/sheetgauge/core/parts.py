@@ -188,6 +188,12 @@ class ProgramDimension:
                 "tol_lower": self.tol_lower, "tol_upper": self.tol_upper}
 
 
+_PROGRAM_FIELDS = frozenset({
+    "schema", "name", "thickness_mm", "thickness_tolerance_mm", "default_tolerance",
+    "profile_tolerance_mm", "outer", "holes", "lines", "dimensions",
+})
+
+
 @dataclass(frozen=True)
 class PartProgram:
     """A nominal part with named dimensions and tolerances (see the module docstring)."""
@@ -273,6 +279,12 @@ class PartProgram:
     def from_dict(cls, d: dict) -> "PartProgram":
         if not isinstance(d, dict):
             raise PartProgramError("a part program must be a JSON object")
+        unknown = sorted(set(d) - _PROGRAM_FIELDS)
+        if unknown:
+            raise PartProgramError(
+                f"unknown field(s) {', '.join(map(repr, unknown))} in the part program; "
+                f"its fields are {', '.join(sorted(_PROGRAM_FIELDS))}"
+            )
         name = str(d.get("name") or "part")
         outer = tuple(_entity_from_dict(e, f"outer[{i}]") for i, e in enumerate(d.get("outer") or []))
         holes = []
@@ -296,6 +308,8 @@ class PartProgram:
                 holes.append(NominalHole(hn, "profile", pts.mean(axis=0), None, ents))
             else:
                 raise PartProgramError(f"holes[{i}].type must be 'circle' or 'profile', got {t!r}")
+        if not outer and not holes:
+            raise PartProgramError("a part program needs an outer contour ('outer') or at least one hole ('holes')")
         lines = {}
         for k, v in (d.get("lines") or {}).items():
             try:
