@@ -147,24 +147,11 @@ def part_thickness(program: dict[str, Any]) -> float | None:
     return float(value) if isinstance(value, (int, float)) and math.isfinite(value) and value > 0 else None
 
 
-def create_measurement(
-    state: AppState,
-    session: Session,
-    principal: Principal,
-    image: IngestedImage,
-    *,
-    calibration_id: str | None,
-    thickness_mm: float | None = None,
-    part_id: str | None = None,
-    serial_number: str | None = None,
-    station: str | None = None,
-    laser_image: IngestedImage | None = None,
-    thickness_source: str | None = None,
-) -> Measurement:
-    """Store a measurement record and its job in one transaction (committed here).
+def resolve_references(session: Session, calibration_id: str | None, part_id: str | None):
+    """The calibration and part a measurement would use, or an ApiError saying why not.
 
     ``calibration_id``: an id, ``None`` for the active calibration, or ``"none"`` for
-    pixel mode. Raises ApiError for unknown references (nothing is stored then).
+    pixel mode (then the calibration is ``None``).
     """
     if calibration_id == "none":
         cal = None
@@ -188,6 +175,29 @@ def create_measurement(
         part = session.get(Part, part_id)
         if part is None or part.deleted_at is not None:
             raise ApiError(404, "part_not_found", f"no part with id {part_id!r}")
+    return cal, part
+
+
+def create_measurement(
+    state: AppState,
+    session: Session,
+    principal: Principal,
+    image: IngestedImage,
+    *,
+    calibration_id: str | None,
+    thickness_mm: float | None = None,
+    part_id: str | None = None,
+    serial_number: str | None = None,
+    station: str | None = None,
+    laser_image: IngestedImage | None = None,
+    thickness_source: str | None = None,
+) -> Measurement:
+    """Store a measurement record and its job in one transaction (committed here).
+
+    ``calibration_id``: an id, ``None`` for the active calibration, or ``"none"`` for
+    pixel mode. Raises ApiError for unknown references (nothing is stored then).
+    """
+    cal, part = resolve_references(session, calibration_id, part_id)
     if thickness_mm is not None:
         source = thickness_source or "given"
     elif part is not None and (t := part_thickness(part.program)) is not None:

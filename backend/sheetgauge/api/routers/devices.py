@@ -32,7 +32,6 @@ from sheetgauge.api.errors import ApiError
 from sheetgauge.api.routers._common import make_router
 from sheetgauge.api.schemas import Measurement as MeasurementSchema
 from sheetgauge.api.services import (
-    active_calibration,
     clean_text,
     create_measurement,
     encode_grey_png,
@@ -40,13 +39,14 @@ from sheetgauge.api.services import (
     job_attempts,
     measurement_dict,
     part_thickness,
+    resolve_references,
     wait_for_record,
 )
 from sheetgauge.devices.config import DeviceConfig, build_station
 from sheetgauge.devices.errors import DeviceError
 from sheetgauge.devices.station import Station
 from sheetgauge.store import audit
-from sheetgauge.store.models import Calibration, Measurement, Part
+from sheetgauge.store.models import Measurement
 
 router = make_router("devices")
 AnyRole = Annotated[Principal, Depends(require_roles("operator", "qa", "mes", "admin"))]
@@ -154,34 +154,10 @@ class CaptureOut(MeasurementSchema):
 
 def _part_thickness_for_capture(session: Session, calibration_id: str | None, part_id: str | None) -> float | None:
     """Refuse a wrong calibration or part before any device moves; the part's thickness."""
-    _, part = _resolve(session, calibration_id, part_id)
+    _, part = resolve_references(session, calibration_id, part_id)
     part_t = part_thickness(part.program) if part is not None else None
     session.rollback()  # no transaction open while the devices work
     return part_t
-
-
-def _resolve(session: Session, calibration_id: str | None, part_id: str | None) -> tuple[Calibration | None, Part | None]:
-    """The calibration and part a measurement would use (same rules as POST /measurements)."""
-    if calibration_id == "none":
-        cal = None
-    elif calibration_id is None:
-        cal = active_calibration(session)
-        if cal is None:
-            raise ApiError(409, "no_calibration",
-                           "no active calibration: create and activate one, or capture with calibration_id 'none' "
-                           "to measure in pixels")
-    else:
-        cal = session.get(Calibration, calibration_id)
-        if cal is None:
-            raise ApiError(404, "calibration_not_found", f"no calibration with id {calibration_id!r}")
-        if cal.status != "done":
-            raise ApiError(409, "calibration_not_ready", f"calibration {cal.id} is {cal.status}, not done")
-    part = None
-    if part_id is not None:
-        part = session.get(Part, part_id)
-        if part is None or part.deleted_at is not None:
-            raise ApiError(404, "part_not_found", f"no part with id {part_id!r}")
-    return cal, part
 
 
 @router.post(
