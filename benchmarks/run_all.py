@@ -1,7 +1,8 @@
 """Run every benchmark (``bench_*.py``) and join their sections into RESULTS.md.
 
 Usage: ``python benchmarks/run_all.py [name ...]`` (names without ``bench_``/``.py``
-run only those; the other sections are kept from their last run).
+run only those; the other sections are kept from their last run);
+``python benchmarks/run_all.py --join`` only rebuilds RESULTS.md from the stored sections.
 """
 
 from __future__ import annotations
@@ -15,7 +16,9 @@ HERE = Path(__file__).resolve().parent
 
 def main(argv: list[str]) -> int:
     scripts = sorted(HERE.glob("bench_*.py"))
-    if argv:
+    if argv == ["--join"]:
+        scripts = []
+    elif argv:
         scripts = [s for s in scripts if s.stem.removeprefix("bench_") in argv]
     failed = []
     for script in scripts:
