@@ -164,3 +164,50 @@ def test_symmetric_outline_with_one_hole_is_aligned_by_the_hole(station):
     assert abs(abs(d["alignment"]["rotation_deg"]) - 180.0) < 0.05
     assert d["alignment"]["missing"] == []
     assert d["verdict"] == "pass", [x for x in d["dimensions"] if not x["pass"]]
+
+
+def _drawing_dxf(hole_xy, slot_xy) -> bytes:
+    """A 60 x 40 mm plate drawing (y up), r5 corners, a 12 mm hole and a 20 x 8 slot."""
+    import ezdxf
+
+    doc = ezdxf.new()
+    msp = doc.modelspace()
+    b = math.tan(math.radians(90) / 4)
+    msp.add_lwpolyline(
+        [(-25, -20, 0, 0, 0), (25, -20, 0, 0, b), (30, -15, 0, 0, 0), (30, 15, 0, 0, b), (25, 20, 0, 0, 0),
+         (-25, 20, 0, 0, b), (-30, 15, 0, 0, 0), (-30, -15, 0, 0, b)],
+        format="xyseb", close=True,
+    )
+    msp.add_circle(hole_xy, 6)
+    sx, sy = slot_xy
+    msp.add_lwpolyline([(sx - 6, sy - 4, 0, 0, 0), (sx + 6, sy - 4, 0, 0, 1), (sx + 6, sy + 4, 0, 0, 0),
+                        (sx - 6, sy + 4, 0, 0, 1)], format="xyseb", close=True)
+    s = io.StringIO()
+    doc.write(s)
+    return s.getvalue().encode()
+
+
+@pytest.mark.parametrize("face", ["up", "down"])
+def test_drawing_is_matched_face_up_and_face_down(station, face):
+    """A y-up drawing and a part on the backlight seen by a camera whose plane frame has
+    z away from it (y down in the image): lying face up, the part is the drawing's mirror
+    image in the plane frame; turned over, it is not. With its one round hole off the
+    outline's symmetry axes, the hole is found either way (it was reported missing face
+    up: alignment tried rotations only), and the slot tells the face."""
+    from sheetgauge.sim import CircleHole, Part, SlotHole, rounded_polygon
+
+    prog = part_from_dxf(_drawing_dxf((-12.0, 6.0), (13.0, -5.0)))
+    s = -1.0 if face == "up" else 1.0  # drawing y -> plane y
+    outer = rounded_polygon([(-30, -20), (30, -20), (30, 20), (-30, 20)], 5.0)
+    holes = (CircleHole("A", (-12.0, 6.0 * s), 12.0), SlotHole("S1", (13.0, -5.0 * s), 20.0, 8.0, 0.0))
+    part = Part("p", outer, holes, 0.0, {}, ())
+    assert station.plane.up_sign < 0
+    for off, rot, seed in [((0.0, 0.0), 0.0, 3), ((1.5, -1.0), 2.0, 4)]:
+        img, truth = station.render_part(part, offset_mm=off, rotation_deg=rot, seed=seed)
+        d = measure_part(img, camera=truth.camera(), plane=truth.plane(), thickness_mm=0.0, part=prog).to_dict()
+        al = d["alignment"]
+        assert al["missing"] == [] and "H1" in al["matched"], al
+        assert al["face"] == face and al["mirrored"] is (face == "up"), al
+        by = {x["name"]: x for x in d["dimensions"]}
+        assert abs(by["H1.diameter"]["value"] - 12.0) < 0.02
+        assert d["verdict"] == "pass", [x for x in d["dimensions"] if not x["pass"]]

@@ -39,11 +39,29 @@ Checking a measurement (:func:`evaluate_part`): the measured round holes are ali
 the nominal ones by a rigid best fit (hypotheses from pairs of holes with matching
 distance and diameters, scored by how many holes they match, then least squares on all
 matched centres), or, for a part without two holes, by ICP of the outer profile from
-its principal axes; features are matched to the nominal ones within a distance gate;
+its principal axes (round holes and the centroids of profile holes break the outline's
+symmetries); features are matched to the nominal ones within a distance gate;
 each dimension is measured from its matched features, a dimension whose feature is
 missing is reported ``status: "missing"`` (not a wrong value of another feature); the
 outer profile's deviation from the nominal is reported; the verdict is ``"fail"`` when
 any dimension fails or is missing.
+
+Handedness (face up / face down). A drawing (DXF or JSON) is y-up, seen from above: the
+part lies on the backlight with the drawing's top face up and the camera looks down on
+it. The measured plane frame (``core.camera.PlanePose``, from the calibration) is a
+right-handed 3-D frame; when its z axis points toward the camera (``up_sign = +1``) its
+(x, y) are seen from the camera as the drawing's, and when z points away from the camera
+(``up_sign = -1``: the simulator's frame and a calibration whose plane axes follow the
+image, x right and y down) the measured (x, y) are the drawing's mirror image. So the
+alignment maps ``X_drawing = R·F·x + t`` with ``F = I`` (z toward the camera) or
+``F = diag(1, -1)`` (z away) for a part lying face up, and the other ``F`` for a part
+turned over (face down): a through-cut sheet part fits its drawing either way, and
+operators do lay parts down either way. Both hypotheses are tried and scored by matched
+holes (round, then profile-hole centroids and areas), then by the outer profile's fit;
+face up wins a tie (a part with no asymmetric feature measures the same either way).
+``alignment.face`` ("up" / "down") and ``alignment.mirrored`` (det of R·F < 0) report
+the choice. Note: the simulator's parts are defined in its y-down plane frame, so a
+drawing written with the same numbers is the part face down.
 """
 
 from __future__ import annotations
@@ -646,61 +664,123 @@ def evaluate_part(
     gate_mm: float = 2.0,
     corner_gap_mm: float = 1.0,
     wall=None,
+    up_sign: float | None = None,
+    profile_holes: list | None = None,
 ) -> PartEvaluation:
     """Align a measurement to ``part``, match features, check every dimension.
 
     ``circles``: [(id, CircleFit)], ``lines``: [(id, LineFit)] in plane mm; ``outer_xy``
-    the outer upper-edge points (mm).
+    the outer upper-edge points (mm). ``up_sign``: the plane frame's
+    :attr:`~sheetgauge.core.camera.PlanePose.up_sign` (+1: its z points toward the
+    camera), which fixes which of the two handedness hypotheses is "face up" (None: both
+    tried, no preference). ``profile_holes``: [(contour id, centroid (2,), area mm²)] of
+    the measured holes that are not round (they break the symmetry of a part whose round
+    holes do not). The transform is ``X_drawing = A x + t`` with ``A = R·F``, ``F`` the
+    identity or a mirror (``alignment.mirrored``, ``alignment.face``).
     """
     warnings: list[str] = []
     nom = part.circles
     nc = np.array([h.center for h in nom]).reshape(-1, 2)
     nd = np.array([h.diameter for h in nom], dtype=float)
-    mc = np.array([c.center for _, c in circles]).reshape(-1, 2)
+    mc0 = np.array([c.center for _, c in circles]).reshape(-1, 2)
     md = np.array([2 * c.radius for _, c in circles], dtype=float)
     Qouter = part.outer_points(0.25) if part.outer else np.zeros((0, 2))
-    R, t, method = np.eye(2), np.zeros(2), "none"
-    tr = None
-    if len(mc) >= 2 and len(nc) >= 2:
-        tr = _align_holes(mc, md, nc, nd, gate_mm)
-        method = "holes"
-    if tr is None and outer_xy is not None and len(outer_xy) > 10 and len(Qouter):
-        tr = _align_profile(np.asarray(outer_xy), Qouter, holes=(mc, md, nc, nd), gate=gate_mm)
-        method = "profile"
-    if tr is None:
-        warnings.append("the measurement could not be aligned to the part program")
-        method = "none"
-    else:
+    nprof = [h for h in part.holes if h.kind == "profile"]
+    npc = np.array([h.center for h in nprof]).reshape(-1, 2)
+    npa = np.array([abs(_loop_area(list(h.entities))) for h in nprof], dtype=float)
+    mp0 = np.array([c for _, c, _ in (profile_holes or [])], dtype=float).reshape(-1, 2)
+    mpa = np.array([a for _, _, a in (profile_holes or [])], dtype=float)
+    outer0 = None if outer_xy is None else np.asarray(outer_xy, dtype=float)
+
+    def align(F):
+        """Rigid alignment of the measurement mirrored by ``F`` (det ±1)."""
+        mc = mc0 @ F.T
+        outer = None if outer0 is None else outer0 @ F.T
+        R, t, method, tr = np.eye(2), np.zeros(2), "none", None
+        if len(mc) >= 2 and len(nc) >= 2:
+            tr = _align_holes(mc, md, nc, nd, gate_mm)
+            method = "holes"
+        if tr is None and outer is not None and len(outer) > 10 and len(Qouter):
+            tr = _align_profile(outer, Qouter, holes=(mc, md, nc, nd), gate=gate_mm)
+            method = "profile"
+        if tr is None:
+            return None
         R, t = tr
-    # match circles (nearest within the gate, diameters compatible), then refine on them
+
+        def do_match(R, t):
+            out = {}
+            if len(mc) and len(nc):
+                P = mc @ R.T + t
+                d = np.hypot(*(P[:, None] - nc[None]).transpose(2, 0, 1))
+                dia_ok = np.abs(md[:, None] - nd[None]) < np.maximum(0.5, 0.05 * nd[None])
+                d = np.where(dia_ok, d, np.inf)
+                for k in np.argsort(d, axis=None):
+                    a, b = np.unravel_index(k, d.shape)
+                    if not np.isfinite(d[a, b]) or d[a, b] > gate_mm:
+                        break
+                    if nom[b].name in out or a in out.values():
+                        continue
+                    out[nom[b].name] = int(a)
+            return out
+
+        match = do_match(R, t)
+        if method == "holes" and len(match) >= 2:
+            A = np.array([mc[i] for i in match.values()])
+            B = np.array([part.hole(n).center for n in match])
+            R, t = _kabsch(A, B)
+            match = do_match(R, t)
+        rms = np.inf
+        if outer is not None and len(outer) > 10 and len(Qouter):
+            sub = outer[:: max(1, len(outer) // 3000)]
+            if len(match) < 2:
+                R, t, rms = _icp(sub, Qouter, R, t)
+                method = method + "+profile"
+                match = do_match(R, t)
+            else:
+                from scipy.spatial import cKDTree
+
+                rms = float(np.sqrt(np.mean(cKDTree(Qouter).query(sub @ R.T + t)[0] ** 2)))
+        # profile holes (slots, cut-outs): matched by centroid and area; they decide the
+        # face (and the turn) of a part whose round holes lie on a symmetry axis
+        n_prof = 0
+        if len(mp0) and len(npc):
+            X = (mp0 @ F.T) @ R.T + t
+            d = np.hypot(*(X[:, None] - npc[None]).transpose(2, 0, 1))
+            ok = np.abs(mpa[:, None] - npa[None]) < np.maximum(1.0, 0.1 * npa[None])
+            n_prof = int((np.where(ok, d, np.inf).min(axis=1) < gate_mm).sum())
+        return R, t, method, match, n_prof, rms
+
+    # Handedness. A drawing is y-up seen from above; the part lies on the backlight with
+    # the drawing's top face up and the camera looks down on it. The measured plane frame
+    # is right-handed in 3-D: if its z axis points toward the camera the (x, y) it reports
+    # are seen as in the drawing; if z points away from the camera (the simulator's and
+    # an image-aligned calibration's frame: x right, y down in the image) they are the
+    # mirror image of the drawing. ``up_sign`` says which; F_up maps the measurement to
+    # the drawing's handedness for a part lying face up, F_up·diag(1, -1) for a part
+    # turned over (face down), which a through-cut sheet part allows. Both are tried;
+    # the one matching more holes (round and profile), then with the better profile
+    # fit, wins; face up on a tie (the same dimensions either way).
+    flip = np.diag([1.0, -1.0])
+    if up_sign is None:
+        hyps = [("unknown", np.eye(2)), ("unknown-mirrored", flip)]
+    else:
+        F_up = np.eye(2) if up_sign > 0 else flip
+        hyps = [("up", F_up), ("down", flip @ F_up)]
+    results = []
+    for face, F in hyps:
+        r_ = align(F)
+        if r_ is not None:
+            R_, t_, m_, match_, np_, rms_ = r_
+            key = (-(len(match_) + np_), round(rms_ / max(gate_mm * 0.05, 1e-9)) if np.isfinite(rms_) else np.inf)
+            results.append((key, len(results), face, F, r_))
+    R, t, method, face, F = np.eye(2), np.zeros(2), "none", None, np.eye(2)
     match: dict[str, int] = {}
-
-    def do_match(R, t):
-        out = {}
-        if len(mc) and len(nc):
-            P = mc @ R.T + t
-            d = np.hypot(*(P[:, None] - nc[None]).transpose(2, 0, 1))
-            dia_ok = np.abs(md[:, None] - nd[None]) < np.maximum(0.5, 0.05 * nd[None])
-            d = np.where(dia_ok, d, np.inf)
-            for k in np.argsort(d, axis=None):
-                a, b = np.unravel_index(k, d.shape)
-                if not np.isfinite(d[a, b]) or d[a, b] > gate_mm:
-                    break
-                if nom[b].name in out or a in out.values():
-                    continue
-                out[nom[b].name] = int(a)
-        return out
-
-    match = do_match(R, t)
-    if method == "holes" and len(match) >= 2:
-        A = np.array([mc[i] for i in match.values()])
-        B = np.array([part.hole(n).center for n in match])
-        R, t = _kabsch(A, B)
-        match = do_match(R, t)
-    if method != "none" and outer_xy is not None and len(outer_xy) > 10 and len(match) < 2 and len(Qouter):
-        R, t, _ = _icp(np.asarray(outer_xy)[:: max(1, len(outer_xy) // 3000)], Qouter, R, t)
-        method = "profile" if method == "none" else method + "+profile"
-        match = do_match(R, t)
+    if not results:
+        warnings.append("the measurement could not be aligned to the part program")
+    else:
+        results.sort(key=lambda x: (x[0], x[1]))
+        _, _, face, F, (R, t, method, match, _, _) = results[0]
+    A = R @ F  # measurement (plane mm) -> drawing: X_nom = A x + t
     missing = [h.name for h in nom if h.name not in match]
     ids = {h: circles[i][0] for h, i in match.items()}
 
@@ -711,8 +791,8 @@ def evaluate_part(
             nl = part.outer[idx]
             best = None
             for k, (_, lf) in enumerate(lines):
-                p1 = R @ lf.p1 + t
-                p2 = R @ lf.p2 + t
+                p1 = A @ lf.p1 + t
+                p2 = A @ lf.p2 + t
                 dvec = (p2 - p1) / max(np.hypot(*(p2 - p1)), 1e-12)
                 if abs(abs(dvec @ nl.direction) - 1) > 1 - math.cos(math.radians(2.0)):
                     continue
@@ -782,7 +862,7 @@ def evaluate_part(
     if outer_xy is not None and len(outer_xy) and len(Qouter) and method != "none":
         from scipy.spatial import cKDTree
 
-        X = np.asarray(outer_xy) @ R.T + t
+        X = np.asarray(outer_xy) @ A.T + t
         # outward normals of the nominal (counter-clockwise) outer loop at its samples
         tang = np.roll(Qouter, -1, axis=0) - np.roll(Qouter, 1, axis=0)
         tang /= np.maximum(np.linalg.norm(tang, axis=1, keepdims=True), 1e-12)
@@ -816,6 +896,8 @@ def evaluate_part(
     ang = math.degrees(math.atan2(R[1, 0], R[0, 0]))
     alignment = {
         "method": method,
+        "face": face,
+        "mirrored": bool(np.linalg.det(A) < 0),
         "rotation_deg": ang,
         "translation_mm": [float(t[0]), float(t[1])],
         "matched": {k: ids[k] for k in sorted(ids)},

@@ -519,6 +519,7 @@ def measure_part(
     circle_fits, line_fits = [], []
     wall_sens: dict = {}
     outer_xy = None
+    profile_holes: list = []  # (contour id, centroid, area) of holes that are not round
     nC = nA = nL = 0
     r6 = lambda v: [round(float(x), 6) for x in v]  # noqa: E731
     for i, (kind, P) in enumerate(raw_contours):
@@ -543,6 +544,10 @@ def measure_part(
             continue
         feats = segment_contour(xi, tol=opt.segment_tol_px * scale, valid=oki, closed=True,
                                 circle_tol=2.0 * opt.segment_tol_px * scale)
+        if kind == "hole" and feats.circle is None:
+            V = xi[oki]
+            area = 0.5 * abs(float(np.dot(V[:, 0], np.roll(V[:, 1], -1)) - np.dot(V[:, 1], np.roll(V[:, 0], -1))))
+            profile_holes.append((i, V.mean(axis=0), area))
         if feats.circle is not None:
             nC += 1
             cf = feats.circle
@@ -634,7 +639,7 @@ def measure_part(
         # the wall's apparent width widens the zone a sharp corner disturbs
         gap = 1.0 + float(np.percentile(np.abs(delta), 99)) * scale if len(delta) else 1.0
         ev = evaluate_part(part, circle_fits, line_fits, outer_xy, model=model, thickness_mm=T, corner_gap_mm=gap,
-                           wall=wall)
+                           wall=wall, up_sign=plane.up_sign, profile_holes=profile_holes)
         dims, verdict, alignment, profile = ev.dimensions, ev.verdict, ev.alignment, ev.profile
         warnings.extend(ev.warnings)
     timings["dimensions"] = (time.perf_counter() - t0) * 1e3
