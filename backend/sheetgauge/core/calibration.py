@@ -7,9 +7,13 @@ What :func:`calibrate` does
    Images where the target is not found, or whose size differs, are rejected with the
    reason; at least three must remain.
 2. Zhang's method through OpenCV's ``calibrateCameraExtended``: pinhole + the
-   5-coefficient distortion of paper 000, eq. 5 (``k1 k2 p1 p2 k3``), keeping the
-   standard deviations OpenCV estimates. Views whose RMS is far above the others'
-   are rejected as outliers and the calibration is repeated.
+   5-coefficient distortion of paper 000, eq. 5 (``k1 k2 p1 p2 k3``), with standard
+   deviations from the column-scaled Jacobian of the whole bundle (OpenCV's own
+   under-state poorly determined coefficients by orders of magnitude). Views whose RMS
+   is far above the others' are rejected as outliers and the calibration is repeated.
+   Then the distortion model is chosen from the data: k3, then k2, is fixed at 0 when
+   it is not significant (< 3 sigma) or its uncertainty moves the image corners by
+   more than 0.1 px; ``fixed_distortion`` in the record says which and why.
 3. Beyond the papers, the *perspective bias of ellipse centres*: the centre of the
    ellipse a tilted circle projects to is not the projection of the circle's centre
    (NOTES.md: 0.13–0.15 px from ~33° of tilt, invisible in the reprojection error). For
@@ -359,6 +363,7 @@ class CalibrationResult:
     center_correction: dict
     target: TargetSpec
     mm_per_px: float
+    fixed_distortion: tuple[dict, ...] = ()
 
     @property
     def camera_height_mm(self) -> float:
@@ -385,6 +390,7 @@ class CalibrationResult:
             "center_correction": dict(self.center_correction),
             "plate_thickness_mm": float(self.target.plate_thickness_mm),
             "target_type": self.target.type,
+            "fixed_distortion": [dict(f) for f in self.fixed_distortion],
         }
 
 
@@ -414,7 +420,19 @@ def _errors(obs_px: np.ndarray, obj_mm: np.ndarray, camera: CameraModel, rvec, t
     return obs_px - proj.reshape(-1, 2)
 
 
-def _zhang(obs: Sequence[_Observation], points: Sequence[np.ndarray], size: tuple[int, int], guess: CameraModel | None):
+_DIST_FLAGS = {"k2": cv2.CALIB_FIX_K2, "k3": cv2.CALIB_FIX_K3}
+_DIST_INDEX = {"k1": 0, "k2": 1, "p1": 2, "p2": 3, "k3": 4}
+
+
+def _zhang(
+    obs: Sequence[_Observation],
+    points: Sequence[np.ndarray],
+    size: tuple[int, int],
+    guess: CameraModel | None,
+    fixed: Sequence[str] = (),
+):
+    """Zhang's method; ``fixed`` names distortion coefficients held at 0 (``k2``, ``k3``).
+    Returns the standard deviations of :func:`_intrinsic_std` (not OpenCV's)."""
     objp = [np.column_stack([o.object_mm, np.zeros(len(o.object_mm))]).astype(np.float64) for o in obs]
     imgp = [p.astype(np.float64).reshape(-1, 1, 2) for p in points]
     flags = 0
@@ -423,11 +441,96 @@ def _zhang(obs: Sequence[_Observation], points: Sequence[np.ndarray], size: tupl
     if guess is not None:
         flags |= cv2.CALIB_USE_INTRINSIC_GUESS
         K0, D0 = guess.camera_matrix.copy(), guess.dist_coeffs.copy()
-    rms, K, D, rv, tv, sdi, _sde, pve = cv2.calibrateCameraExtended(
+    for name in fixed:
+        flags |= _DIST_FLAGS[name]
+        D0[_DIST_INDEX[name]] = 0.0
+    rms, K, D, rv, tv, _sdi, _sde, pve = cv2.calibrateCameraExtended(
         objp, imgp, size, K0, D0, flags=flags, criteria=_CALIB_CRITERIA
     )
     cam = CameraModel(K, D.ravel()[:5], size)
-    return float(rms), cam, [np.asarray(r).ravel() for r in rv], [np.asarray(t).ravel() for t in tv], sdi.ravel(), pve.ravel()
+    rv = [np.asarray(r).ravel() for r in rv]
+    tv = [np.asarray(t).ravel() for t in tv]
+    sd = _intrinsic_std(objp, imgp, cam, rv, tv, fixed)
+    return float(rms), cam, rv, tv, sd, pve.ravel()
+
+
+def _intrinsic_std(objp, imgp, cam: CameraModel, rv, tv, fixed: Sequence[str] = ()) -> np.ndarray:
+    """Standard deviations of (fx, fy, cx, cy, k1, k2, p1, p2, k3) from the Jacobian of
+    the whole bundle (intrinsics + every view's pose), 0 for fixed coefficients, inf for
+    directions the data do not determine at all.
+
+    OpenCV's own ``stdDeviationsIntrinsics`` inverts the unscaled normal matrix (its
+    columns span ~1e-5 to ~1e4 px per unit), which truncates exactly the poorly
+    determined directions: on a 640x480 view with a long lens it reported k2 = -7.0
+    +- 0.008 where k2 moves no point by more than 1e-4 px per unit. Scaling every
+    column to unit norm before the SVD gives the honest figure.
+    """
+    fixed_idx = {4 + _DIST_INDEX[n] for n in fixed} if fixed else set()
+    free = [i for i in range(9) if i not in fixed_idx]
+    nv = len(objp)
+    n = sum(2 * len(o) for o in objp)
+    p = len(free) + 6 * nv
+    A = np.zeros((n, p))
+    res = []
+    r0 = 0
+    for v in range(nv):
+        proj, J = cv2.projectPoints(objp[v], rv[v], tv[v], cam.camera_matrix, cam.dist_coeffs)
+        res.append((imgp[v].reshape(-1, 2) - proj.reshape(-1, 2)).ravel())
+        Ji = J[:, 6:15]  # fx fy cx cy k1 k2 p1 p2 k3
+        m = Ji.shape[0]
+        A[r0 : r0 + m, : len(free)] = Ji[:, free]
+        A[r0 : r0 + m, len(free) + 6 * v : len(free) + 6 * v + 6] = J[:, :6]
+        r0 += m
+    r = np.concatenate(res)
+    s2 = float(r @ r) / max(n - p, 1)
+    scale = np.linalg.norm(A, axis=0)
+    scale[scale == 0] = 1.0
+    _, sv, Vt = np.linalg.svd(A / scale, full_matrices=False)
+    out = np.zeros(9)
+    with np.errstate(divide="ignore"):
+        inv = np.where(sv > sv[0] * 1e-13, 1.0 / sv**2, np.inf)
+    var = (Vt[:, : len(free)] ** 2 * inv[:, None]).sum(axis=0) * s2 / scale[: len(free)] ** 2
+    out[free] = np.sqrt(var)
+    return out
+
+
+# A higher-order coefficient is kept only if the data determine it: significantly
+# non-zero, and with an uncertainty that moves the image corners by less than this.
+_DIST_SIGNIFICANCE = 3.0
+_DIST_CORNER_PX = 0.1
+
+
+def _choose_distortion_model(obs, points, size, fit):
+    """Fix k3, then k2, at 0 where the views cannot determine them (see
+    :func:`calibrate`). ``fit`` is the result of ``_zhang`` with everything free;
+    returns ``(fit, fixed_names, reasons)``."""
+    fixed: list[str] = []
+    reasons: list[dict] = []
+    w, h = size
+    for name, power in (("k3", 6), ("k2", 4)):
+        _, cam, _, _, sd, _ = fit
+        i = _DIST_INDEX[name]
+        val, std = float(cam.dist_coeffs[i]), float(sd[4 + i])
+        # the image corner farthest from the principal point, in normalised coordinates
+        cx, cy = cam.principal_point_px
+        corner = np.hypot(max(cx, w - 1 - cx) / cam.fx, max(cy, h - 1 - cy) / cam.fy)
+        corner_px = std * corner ** (power + 1) * cam.fx if np.isfinite(std) else np.inf
+        why = None
+        if not np.isfinite(std):
+            why = "not determined at all by the views"
+        elif abs(val) < _DIST_SIGNIFICANCE * std:
+            why = f"not significant: estimate {val:.4g} with standard deviation {std:.3g} (< {_DIST_SIGNIFICANCE:g} sigma)"
+        elif corner_px > _DIST_CORNER_PX:
+            why = (
+                f"too poorly determined over the field: its standard deviation {std:.3g} moves the image corners by "
+                f"{corner_px:.3g} px (> {_DIST_CORNER_PX} px); the views cover too little of the image"
+            )
+        if why is None:
+            break  # keep it, and the lower orders with it
+        fixed.append(name)
+        reasons.append({"coefficient": name, "estimate": val, "std": std, "corner_effect_px": float(corner_px), "reason": why})
+        fit = _zhang(obs, points, size, None, fixed)
+    return fit, fixed, reasons
 
 
 def _to_size(image: np.ndarray) -> tuple[int, int]:
@@ -512,6 +615,7 @@ def calibrate(
     max_bias_iterations: int = 6,
     coded_centers: str = "ellipse",
     detections: CalibrationDetections | None = None,
+    distortion_model: str = "auto",
 ) -> CalibrationResult:
     """Calibrate the camera and the measurement plane (see the module docstring).
 
@@ -526,6 +630,11 @@ def calibrate(
         noisy) or ``"radial"`` (paper 001's radial-edge centres).
     detections : reuse a :func:`detect_calibration_targets` result (``images``,
         ``target`` and ``plane_image`` are then ignored).
+    distortion_model : ``"auto"`` (default) fixes k3, then k2, at 0 when the views do
+        not determine them: when the estimate is below 3 standard deviations, or its
+        standard deviation moves the image corners by more than 0.1 px (views that cover
+        too little of the field, or a long lens). The record's ``fixed_distortion``
+        lists what was fixed and why. ``"full"`` keeps all five coefficients free.
 
     Raises
     ------
@@ -534,6 +643,9 @@ def calibrate(
     """
     if coded_centers not in ("ellipse", "radial"):
         raise CalibrationError(f"coded_centers must be 'ellipse' or 'radial', got {coded_centers!r}")
+    if distortion_model not in ("auto", "full"):
+        raise CalibrationError(f"distortion_model must be 'auto' or 'full', got {distortion_model!r}")
+    fixed: list[str] = []
     det = detections if detections is not None else detect_calibration_targets(images, target, plane_image)
     spec, size = det.spec, det.size
     obs = [o.using_radial() if coded_centers == "radial" else o for o in det.views]
@@ -546,7 +658,7 @@ def calibrate(
 
     # Zhang's method, then outlier views
     points = [o.measured_px for o in obs]
-    rms0, cam, rv, tv, sdi, pve = _zhang(obs, points, size, None)
+    rms0, cam, rv, tv, sdi, pve = _zhang(obs, points, size, None, fixed)
     while len(obs) > 3:
         med = float(np.median(pve))
         worst = int(np.argmax(pve))
@@ -557,7 +669,12 @@ def calibrate(
         )
         del obs[worst]
         points = [o.measured_px for o in obs]
-        rms0, cam, rv, tv, sdi, pve = _zhang(obs, points, size, None)
+        rms0, cam, rv, tv, sdi, pve = _zhang(obs, points, size, None, fixed)
+    # the distortion model the data can carry
+    fixed_reasons: list[dict] = []
+    if distortion_model == "auto":
+        fit, fixed, fixed_reasons = _choose_distortion_model(obs, points, size, (rms0, cam, rv, tv, sdi, pve))
+        rms0, cam, rv, tv, sdi, pve = fit
     cam_uncorrected = cam
     rms_uncorrected = rms0
 
@@ -568,7 +685,7 @@ def calibrate(
             new_points = [_corrected(o, cam, r, t) for o, r, t in zip(obs, rv, tv)]
             last_move = max(float(np.max(np.abs(a - b))) for a, b in zip(new_points, points))
             points = new_points
-            _, cam, rv, tv, sdi, pve = _zhang(obs, points, size, cam)
+            _, cam, rv, tv, sdi, pve = _zhang(obs, points, size, cam, fixed)
             if last_move < 1e-5:
                 break
 
@@ -664,4 +781,5 @@ def calibrate(
         center_correction=correction,
         target=spec,
         mm_per_px=mm_per_px,
+        fixed_distortion=tuple(fixed_reasons),
     )
