@@ -55,3 +55,23 @@ def test_invalid_points_cut_the_contour():
     for s in f.segments:
         assert valid[s.idx].all()
     assert len(f.lines) >= 3
+
+
+def test_hole_with_a_few_failed_edge_points_is_still_a_circle():
+    """A hole whose contour has a few invalid points (failed edge fits) is still one
+    circle fitted on the valid points (it was split into arcs and left out of the
+    circles, so the hole went missing); a wide gap (a hole cut by the image border) is
+    not a full circle."""
+    t = np.linspace(0, 2 * np.pi, 400, endpoint=False)
+    P = np.column_stack([6 + 6 * np.cos(t), -3 + 6 * np.sin(t)]) + np.random.default_rng(4).normal(0, 0.003, (400, 2))
+    valid = np.ones(len(P), bool)
+    valid[[17, 18, 150, 151, 152, 301]] = False
+    f = segment_contour(P, tol=0.05, valid=valid)
+    assert f.circle is not None, f.segments
+    assert f.circle.radius == pytest.approx(6.0, abs=0.003)
+    assert np.allclose(f.circle.center, [6.0, -3.0], atol=0.003)
+    assert f.circle.n_points == valid.sum()
+    cut = np.ones(len(P), bool)
+    cut[:80] = False  # 72° missing
+    g = segment_contour(P, tol=0.05, valid=cut)
+    assert g.circle is None and len(g.arcs) >= 1

@@ -166,14 +166,18 @@ def segment_contour(
         max_radius = 50.0 * max(extent, 1e-9)
     ctol = tol if circle_tol is None else circle_tol
 
-    if closed and valid.all() and n >= max(min_points, 12):
-        c = _try_arc(P, ctol, max_radius)
+    nv = int(valid.sum())
+    if closed and nv >= max(min_points, 12) and nv >= 0.8 * n:
+        # the whole-contour circle test on the valid points: a few failed edge fits
+        # (a glint, a speck of dust on the wall) must not turn a hole into arcs
+        Pv = P[valid]
+        c = _try_arc(Pv, ctol, max_radius)
         if c is not None:
             # a full circle must go all the way round: check angular coverage
-            ang = np.sort(np.arctan2(P[:, 1] - c.center[1], P[:, 0] - c.center[0]))
+            ang = np.sort(np.arctan2(Pv[:, 1] - c.center[1], Pv[:, 0] - c.center[0]))
             gaps = np.diff(np.concatenate([ang, [ang[0] + 2 * np.pi]]))
             if gaps.max() < np.pi / 6:
-                return ContourFeatures(fit_circle(P), [])
+                return ContourFeatures(fit_circle(Pv), [])
 
     pieces: list[tuple[str, np.ndarray, object]] = []
     for chain in _chains(n, valid, closed):
