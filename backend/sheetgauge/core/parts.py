@@ -563,8 +563,8 @@ def _align_holes(mc: np.ndarray, md: np.ndarray, nc: np.ndarray, nd: np.ndarray,
     dm = np.hypot(*(mc[:, None] - mc[None]).transpose(2, 0, 1))
     dn = np.hypot(*(nc[:, None] - nc[None]).transpose(2, 0, 1))
     for i in range(nn):
-        for j in range(nn):
-            if i == j or dn[i, j] < 2 * gate:
+        for j in range(i + 1, nn):  # (j, i) gives the same hypotheses: okd holds both orders
+            if dn[i, j] < 2 * gate:
                 continue
             okd = np.abs(dm - dn[i, j]) < max(gate, 0.01 * dn[i, j])
             okd &= (np.abs(md[:, None] - nd[i]) < max(0.5, 0.05 * nd[i])) & (np.abs(md[None, :] - nd[j]) < max(0.5, 0.05 * nd[j]))
@@ -584,10 +584,10 @@ def _align_holes(mc: np.ndarray, md: np.ndarray, nc: np.ndarray, nd: np.ndarray,
     return best[2]
 
 
-def _icp(P: np.ndarray, Q: np.ndarray, R, t, iters: int = 30):
+def _icp(P: np.ndarray, Q: np.ndarray, R, t, iters: int = 30, tree=None):
     from scipy.spatial import cKDTree
 
-    tree = cKDTree(Q)
+    tree = cKDTree(Q) if tree is None else tree
     for _ in range(iters):
         X = P @ R.T + t
         d, j = tree.query(X)
@@ -602,7 +602,7 @@ def _icp(P: np.ndarray, Q: np.ndarray, R, t, iters: int = 30):
     return R, t, float(np.sqrt(np.mean(d**2)))
 
 
-def _align_profile(P: np.ndarray, Q: np.ndarray, holes=None, gate: float = 2.0):
+def _align_profile(P: np.ndarray, Q: np.ndarray, holes=None, gate: float = 2.0, tree=None):
     """Outer-profile alignment from principal axes (4 candidate turns), then ICP.
 
     A symmetric outline fits equally well turned by 180°: ``holes`` = (measured
@@ -621,7 +621,7 @@ def _align_profile(P: np.ndarray, Q: np.ndarray, holes=None, gate: float = 2.0):
         a = base + k * math.pi / 2
         R = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
         t = mq - R @ mp
-        R, t, rms = _icp(sub, Q, R, t)
+        R, t, rms = _icp(sub, Q, R, t, tree=tree)
         score = 0
         if holes is not None and len(holes[0]) and len(holes[2]):
             mc, md, nc, nd = holes
@@ -691,6 +691,11 @@ def evaluate_part(
     mp0 = np.array([c for _, c, _ in (profile_holes or [])], dtype=float).reshape(-1, 2)
     mpa = np.array([a for _, _, a in (profile_holes or [])], dtype=float)
     outer0 = None if outer_xy is None else np.asarray(outer_xy, dtype=float)
+    qtree = None
+    if len(Qouter):
+        from scipy.spatial import cKDTree
+
+        qtree = cKDTree(Qouter)
 
     def align(F):
         """Rigid alignment of the measurement mirrored by ``F`` (det ±1)."""
@@ -701,7 +706,7 @@ def evaluate_part(
             tr = _align_holes(mc, md, nc, nd, gate_mm)
             method = "holes"
         if tr is None and outer is not None and len(outer) > 10 and len(Qouter):
-            tr = _align_profile(outer, Qouter, holes=(mc, md, nc, nd), gate=gate_mm)
+            tr = _align_profile(outer, Qouter, holes=(mc, md, nc, nd), gate=gate_mm, tree=qtree)
             method = "profile"
         if tr is None:
             return None
@@ -733,13 +738,11 @@ def evaluate_part(
         if outer is not None and len(outer) > 10 and len(Qouter):
             sub = outer[:: max(1, len(outer) // 3000)]
             if len(match) < 2:
-                R, t, rms = _icp(sub, Qouter, R, t)
+                R, t, rms = _icp(sub, Qouter, R, t, tree=qtree)
                 method = method + "+profile"
                 match = do_match(R, t)
             else:
-                from scipy.spatial import cKDTree
-
-                rms = float(np.sqrt(np.mean(cKDTree(Qouter).query(sub @ R.T + t)[0] ** 2)))
+                rms = float(np.sqrt(np.mean(qtree.query(sub[:: max(1, len(sub) // 1000)] @ R.T + t)[0] ** 2)))
         # profile holes (slots, cut-outs): matched by centroid and area; they decide the
         # face (and the turn) of a part whose round holes lie on a symmetry axis
         n_prof = 0
@@ -773,6 +776,10 @@ def evaluate_part(
             R_, t_, m_, match_, np_, rms_ = r_
             key = (-(len(match_) + np_), round(rms_ / max(gate_mm * 0.05, 1e-9)) if np.isfinite(rms_) else np.inf)
             results.append((key, len(results), face, F, r_))
+            # face up with every hole matched and the outline on the drawing: the mirror
+            # cannot do better (a fully symmetric part measures the same either way)
+            if len(match_) + np_ == len(nom) + len(nprof) and np.isfinite(rms_) and rms_ < 0.1:
+                break
     R, t, method, face, F = np.eye(2), np.zeros(2), "none", None, np.eye(2)
     match: dict[str, int] = {}
     if not results:

@@ -280,12 +280,15 @@ def _basis(s, s0, sigma, delta):
 
 
 def _lin2(a, b, y, w):
-    """Weighted LS y ~ p a + q b per row (closed-form 2x2)."""
-    waa = (w * a * a).sum(1)
-    wab = (w * a * b).sum(1)
-    wbb = (w * b * b).sum(1)
-    way = (w * a * y).sum(1)
-    wby = (w * b * y).sum(1)
+    """Weighted LS y ~ p a + q b per row (closed-form 2x2). Row sums of products by
+    ``einsum`` (no temporaries of the full size per product, no BLAS)."""
+    wa = w * a
+    wb = w * b
+    waa = np.einsum("ij,ij->i", wa, a)
+    wab = np.einsum("ij,ij->i", wa, b)
+    wbb = np.einsum("ij,ij->i", wb, b)
+    way = np.einsum("ij,ij->i", wa, y)
+    wby = np.einsum("ij,ij->i", wb, y)
     det = waa * wbb - wab * wab
     det = np.where(np.abs(det) < 1e-12, 1e-12, det)
     return (wbb * way - wab * wby) / det, (waa * wby - wab * way) / det
@@ -383,12 +386,12 @@ def _solve(y, s, w, delta, two, sigma, G, *, search, iters, sigma_free):
                 a_ = np.where(two[:, None], 1 - Pu, 1 - Pl)
             p_, q_ = _lin2(a_, Pl, jr, w)
             jp = (jr - p_[:, None] * a_ - q_[:, None] * Pl) * sw
-            step = (j0 * r).sum(1) / np.maximum((jp * jp).sum(1), 1e-12)
+            step = np.einsum("ij,ij->i", j0, r) / np.maximum(np.einsum("ij,ij->i", jp, jp), 1e-12)
             s0 = s0 + np.clip(step, -0.5, 0.5)
     zl, zu, Pl, Pu, gl, gu = _basis(s, s0, sg, delta)
     D, Gf, B, r = _levels_lin(y, w, Pl, Pu, two, G)
     nfree = 3 + two.astype(int) * (~np.isfinite(G)).astype(int) + int(sigma_free)
-    rms = np.sqrt((r * r).sum(axis=1) / np.maximum(w.sum(axis=1) - nfree, 1))
+    rms = np.sqrt(np.einsum("ij,ij->i", r, r) / np.maximum(w.sum(axis=1) - nfree, 1))
     return s0, sg, D, Gf, B, rms
 
 
