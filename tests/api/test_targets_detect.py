@@ -1,0 +1,67 @@
+"""POST /api/v1/targets/detect with kind=coded (and circles): a printed board's codes and
+centres over HTTP, and a clear empty answer (not a guessed code) for an unreadable image."""
+
+import cv2
+import numpy as np
+
+from sheetgauge.core.targets.board import coded_board
+
+DPI = 50.0
+
+
+def _board_png():
+    b = coded_board(2, 3, 50.0, center_radius_mm=5.0, ring_inner_radius_mm=10.0, ring_outer_radius_mm=20.0)
+    img = cv2.GaussianBlur(b.png(DPI).astype(np.float32), (0, 0), 0.8)
+    img = img + np.random.default_rng(1).normal(0, 1.0, img.shape)
+    return b, np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+def _png_bytes(img):
+    ok, buf = cv2.imencode(".png", img)
+    assert ok
+    return buf.tobytes()
+
+
+def _expected_px(b):
+    px = 25.4 / DPI
+    x0, y0 = b.extent_mm()[:2]
+    return {c: ((x - x0 + 5.0) / px - 0.5, (y - y0 + 5.0) / px - 0.5) for c, x, y in b.targets}  # 5 mm page margin
+
+
+def test_detect_coded_targets_over_http(api_sqlite):
+    b, img = _board_png()
+    r = api_sqlite.post("/api/v1/targets/detect", data={"kind": "coded"}, files={"image": ("board.png", _png_bytes(img), "image/png")})
+    assert r.status_code == 200, r.text
+    items = r.json()["targets"]
+    expected = _expected_px(b)
+    assert sorted(t["code"] for t in items) == sorted(expected)  # every code, each once, nothing else
+    for t in items:
+        assert isinstance(t["code"], int) and isinstance(t["method"], str) and t["method"]
+        for key in ("center_px", "ellipse_center_px"):
+            assert len(t[key]) == 2
+            assert np.hypot(t[key][0] - expected[t["code"]][0], t[key][1] - expected[t["code"]][1]) < 0.1
+
+
+def test_unreadable_coded_image_gives_no_targets_not_wrong_codes(api_sqlite):
+    _, img = _board_png()
+    blurred = cv2.GaussianBlur(img, (0, 0), 6.0)
+    r = api_sqlite.post("/api/v1/targets/detect", data={"kind": "coded"}, files={"image": ("b.png", _png_bytes(blurred), "image/png")})
+    assert r.status_code == 200, r.text
+    assert r.json()["targets"] == []
+
+
+def test_detect_circles_over_http(api_sqlite):
+    from sheetgauge.core.camera import CameraModel, project_plane_points
+    from sheetgauge.core.targets.synth import CircleGridPattern, circle_grid_image, look_at_pose
+
+    cam = CameraModel.from_focal(8.0, 0.0055, (640, 480), (-0.06, 0.05, 0.0, 0.0, 0.0), (322.7, 236.1))
+    grid = CircleGridPattern(rows=7, cols=7, pitch_mm=10.0, diameter_mm=5.0)
+    pose = look_at_pose((30.0, 30.0), 400.0, 4.0, 30.0, 8.0, (3.0, -4.0))
+    img = circle_grid_image(cam, pose, grid, noise_sigma=1.0, rng=np.random.default_rng(2), supersample=4)
+    r = api_sqlite.post("/api/v1/targets/detect", data={"kind": "circles"}, files={"image": ("c.png", _png_bytes(img), "image/png")})
+    assert r.status_code == 200, r.text
+    got = np.array([t["center_px"] for t in r.json()["targets"]])
+    assert got.shape == (49, 2)
+    true_px = project_plane_points(cam, pose, grid.centers_mm())
+    d = np.min(np.linalg.norm(got[:, None] - true_px[None], axis=2), axis=1)
+    assert d.max() < 0.05
