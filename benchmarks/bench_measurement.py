@@ -14,7 +14,14 @@ flat on the plane; the true camera is also used, to separate calibration error f
 measurement error.  Every length is measured by ``core.pipeline.measure_part`` with a
 part program built from the part (so the features are matched by name).
 
-Run: ``python benchmarks/bench_measurement.py`` (``--quick``: fewer placements, 6 poses).
+The API round trip: the real server (``python -m sheetgauge run``, temporary data dir,
+SQLite) is started on a free port, the 8-bit 3296 x 2472 PNG is uploaded to
+``POST /api/v1/measurements`` with ``calibration_id=none`` and the record polled until
+done; the client's round trip (upload, decode, job, result) and the record's
+``timings_ms`` are reported.
+
+Run: ``python benchmarks/bench_measurement.py`` (``--quick``: fewer placements, 6 poses;
+``--api-only``: only the API round trip).
 """
 
 from __future__ import annotations
@@ -92,8 +99,107 @@ def err(dims, nominal, name, where=""):
     return v - nominal[name]
 
 
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as so:
+        so.bind(("127.0.0.1", 0))
+        return so.getsockname()[1]
+
+
+def api_round_trip(img: np.ndarray, n: int = 6) -> tuple[str, dict]:
+    """Start the real server, upload ``img`` as PNG ``n`` times (pixel mode), time each
+    round trip. Returns (markdown, figures)."""
+    import os
+    import subprocess
+    import tempfile
+
+    import cv2
+    import httpx
+
+    ok, png = cv2.imencode(".png", img)
+    assert ok
+    png = png.tobytes()
+    t = time.perf_counter()
+    for _ in range(3):
+        cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
+    decode_ms = (time.perf_counter() - t) / 3 * 1e3
+    port = _free_port()
+    key = "bench-admin-key-" + os.urandom(6).hex()
+    with tempfile.TemporaryDirectory(prefix="sg-bench-") as d:
+        env = dict(os.environ, SHEETGAUGE_DATA_DIR=d, SHEETGAUGE_ADMIN_KEY=key, SHEETGAUGE_PORT=str(port),
+                   SHEETGAUGE_HOST="127.0.0.1")
+        proc = subprocess.Popen([sys.executable, "-m", "sheetgauge", "run"], env=env, stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True)
+        base = f"http://127.0.0.1:{port}/api/v1"
+        try:
+            t0 = time.monotonic()
+            while True:
+                if proc.poll() is not None:
+                    raise RuntimeError(f"server exited: {proc.stdout.read()[-2000:]}")
+                try:
+                    if httpx.get(base + "/health", timeout=1.0).status_code == 200:
+                        break
+                except httpx.HTTPError:
+                    pass
+                if time.monotonic() - t0 > 60:
+                    raise RuntimeError("server did not answer /health within 60 s")
+                time.sleep(0.1)
+            rows, rts, posts, stages = [], [], [], []
+            with httpx.Client(base_url=base, headers={"Authorization": f"Bearer {key}"}, timeout=120.0) as c:
+                for k in range(n + 1):  # the first warms the worker up (imports), not counted
+                    t = time.perf_counter()
+                    r = c.post("/measurements", files={"image": ("part.png", png, "image/png")},
+                               data={"calibration_id": "none", "serial_number": f"BENCH-{k}"})
+                    t_post = (time.perf_counter() - t) * 1e3
+                    if r.status_code not in (201, 202):
+                        raise RuntimeError(f"POST /measurements: {r.status_code} {r.text[:300]}")
+                    rec = r.json()
+                    while rec["status"] not in ("done", "failed"):
+                        time.sleep(0.01)
+                        rec = c.get(f"/measurements/{rec['id']}").json()
+                    rt = (time.perf_counter() - t) * 1e3
+                    if rec["status"] != "done":
+                        raise RuntimeError(f"measurement failed: {rec.get('error')}")
+                    if k == 0:
+                        continue
+                    rts.append(rt)
+                    posts.append(t_post)
+                    stages.append(rec.get("timings_ms") or {})
+                    rows.append([str(k), f"{t_post:.0f}", f"{rt:.0f}", f"{(rec.get('timings_ms') or {}).get('total', float('nan')):.0f}"])
+        finally:
+            proc.terminate()
+            try:
+                proc.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+    keys = [k for k in stages[0] if all(k in s for s in stages)]
+    med = {k: float(np.median([s[k] for s in stages])) for k in keys}
+    figs = {"round_trip_ms": float(np.median(rts)), "post_ms": float(np.median(posts)), "decode_ms": decode_ms,
+            "stages": med, "n": len(rts), "png_mb": len(png) / 1e6}
+    goal = "met" if figs["round_trip_ms"] < 1000 else "not met"
+    md = (
+        f"\n### API round trip (real server, SQLite, pixel mode)\n\n"
+        f"`python -m sheetgauge run` on a free port (temporary data dir); the 8-bit 3296 × 2472 PNG "
+        f"({figs['png_mb']:.1f} MB) posted to `POST /api/v1/measurements` with `calibration_id=none`, the record "
+        f"polled (10 ms) until done; {len(rts)} runs after one warm-up. Median round trip (upload, decode, "
+        f"store, job, result) **{figs['round_trip_ms']:.0f} ms** (min {np.min(rts):.0f}); the POST alone answers in "
+        f"{figs['post_ms']:.0f} ms median; decoding the PNG (cv2.imdecode, here) takes {decode_ms:.0f} ms. "
+        f"Goal < 1 s: **{goal}**. Median `timings_ms` of the records: "
+        + ", ".join(f"{k} {v:.0f}" for k, v in med.items()) + ".\n\n"
+        + md_table(["run", "POST ms", "round trip ms", "record total ms"], rows)
+    )
+    return md, figs
+
+
 def main() -> None:
     t_start = time.time()
+    if "--api-only" in sys.argv:
+        part = paper_part(3.0)
+        img, _ = SimStation.default().render_part(part, seed=3)
+        md, figs = api_round_trip(img)
+        print(md)
+        return
     st = SimStation.default()
     cal_note = ""
     t0 = time.time()
@@ -249,6 +355,13 @@ def main() -> None:
         f"time on this shared machine varies with the other jobs); pixel mode median {np.median(times_px):.0f} ms. "
         f"{stage_line} Goal ≤ 200 ms median: **{goal}**."
     )
+    try:
+        md_api, figs_api = api_round_trip(img3)
+        print(md_api)
+        body.append(md_api)
+    except Exception as e:  # reported, not hidden
+        body.append(f"\n### API round trip\n\n**Not measured: {type(e).__name__}: {e}**")
+        print("API round trip failed:", e)
     body.append("\nFeatures not found: " + (", ".join(MISSING) if MISSING else "none") + ".")
     body.append(f"\nTotal benchmark time {time.time() - t_start:.0f} s{' (quick mode)' if QUICK else ''}.")
     write_section("measurement", "Measurement: paper 000's experiment on simulated images", "\n".join(body))
