@@ -94,7 +94,7 @@ async def post_calibration(
     images: Annotated[list[UploadFile], File(description="3+ images of the target in different poses")],
     plane_image: Annotated[UploadFile, File(description="the target lying on the measurement plane")],
 ) -> Response:
-    target_dict = parse_target(target)
+    target_dict = await run_in_threadpool(parse_target, target)  # up to 1 MB of JSON: off the event loop
     files = [f for f in images if hasattr(f, "read")]
     if len(files) < 3:
         raise ApiError(422, "too_few_images", f"calibration needs at least 3 images of the target, got {len(files)}")
@@ -116,20 +116,23 @@ async def post_calibration(
             f"got sizes {sorted(sizes)}",
         )
     plane_name = getattr(plane_image, "filename", None) or "plane_image"
-    cal_id = await run_in_threadpool(
+    stored = await run_in_threadpool(
         _store_calibration, state, session, principal, target_dict, names, ingested, plane, plane_name
     )
-    rec = await wait_for_record(state, Calibration, cal_id, state.settings.sync_wait_s)
+    waited = state.settings.sync_wait_s > 0
+    rec = await wait_for_record(state, Calibration, stored.id, state.settings.sync_wait_s) if waited else stored
 
     def to_dict(c, attempts):
         with state.sessions() as s:
             active = active_calibration(s)
         return calibration_dict(c, active.id if active else None, attempts)
 
-    return await run_in_threadpool(respond_job, state, Calibration, rec, to_dict, state.sessions, CalibrationSchema)
+    return await run_in_threadpool(
+        respond_job, state, Calibration, rec, to_dict, state.sessions, CalibrationSchema, waited=waited
+    )
 
 
-def _store_calibration(state, session, principal, target_dict, names, ingested, plane, plane_name) -> str:
+def _store_calibration(state, session, principal, target_dict, names, ingested, plane, plane_name) -> Calibration:
     for img in [*ingested, plane]:
         ensure_image_row(state, session, img)
     cal = Calibration(
@@ -152,9 +155,9 @@ def _store_calibration(state, session, principal, target_dict, names, ingested, 
         details={"target_type": target_dict["type"], "images": len(names)},
     )
     session.commit()
-    session.close()
+    session.close()  # expire_on_commit=False: ``cal`` keeps what was stored
     state.notify_jobs()
-    return cal.id
+    return cal
 
 
 @router.get("/calibrations", response_model=CalibrationPage, summary="Calibrations, newest first")

@@ -120,16 +120,20 @@ async def get_devices(
     principal: AnyRole,
     probe: Annotated[bool, Query(description="ask the serial devices for their status first (bounded)")] = True,
 ) -> dict[str, Any]:
-    station = get_station(request)
+    # building the station (first use) and the laser store's files are blocking I/O
+    station = await run_in_threadpool(get_station, request)
     if probe and not station.busy:
         await run_in_threadpool(station.probe)
-    store = _laser_store(state, station)
-    active = store.active()
-    return {
-        "station": station.summary(),
-        "devices": station.devices(),
-        "laser_calibration": _laser_summary(active),
-    }
+
+    def read() -> dict[str, Any]:
+        active = _laser_store(state, station).active()
+        return {
+            "station": station.summary(),
+            "devices": station.devices(),
+            "laser_calibration": _laser_summary(active),
+        }
+
+    return await run_in_threadpool(read)
 
 
 def _laser_summary(rec: dict | None) -> dict | None:
@@ -176,7 +180,7 @@ async def post_capture(
 ) -> Response:
     body = body or CaptureIn()
     serial = clean_text(body.serial_number, "serial_number")
-    station = get_station(request)
+    station = await run_in_threadpool(get_station, request)
     # everything that can be refused without touching a device is refused first
     # the database is blocking I/O: keep it off the event loop (a SQLite lock wait there
     # would stall every other request)
@@ -195,7 +199,7 @@ async def post_capture(
     laser_rec = None
     if source == "laser":
         store = _laser_store(state, station)
-        laser_rec = store.active()
+        laser_rec = await run_in_threadpool(store.active)  # file I/O: off the event loop
         if laser_rec is None and _is_simulated(station):
             try:
                 laser_rec = await _run(_sim_factory_laser_calibration, station, store)
@@ -305,7 +309,7 @@ def get_laser_calibration(request: Request, state: State, principal: AnyRole) ->
 @router.post("/devices/laser/calibration/points", status_code=201, responses=_DEVICE_RESPONSES,
              summary="Capture the laser spot on a gauge block of known height (one calibration point)")
 async def post_laser_point(request: Request, state: State, principal: Admin, body: LaserPointIn) -> dict[str, Any]:
-    station = get_station(request)
+    station = await run_in_threadpool(get_station, request)
     if station.laser is None:
         raise ApiError(409, "device_not_configured", "this station has no laser")
     frames = await _run(station.capture, thickness_source="laser")
@@ -316,7 +320,7 @@ async def post_laser_point(request: Request, state: State, principal: Admin, bod
     except ValueError as exc:
         raise ApiError(422, "laser_spot_not_found", f"laser: locate the spot on the gauge: {exc}") from None
     store = _laser_store(state, station)
-    pts = store.add_point(body.height_mm, spot, by=principal.name)
+    pts = await run_in_threadpool(lambda: store.add_point(body.height_mm, spot, by=principal.name))
     return {"point": pts[-1], "pending_points": pts, "warnings": list(frames.warnings)}
 
 

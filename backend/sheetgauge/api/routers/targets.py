@@ -69,7 +69,8 @@ async def detect(
         raise ApiError(422, "invalid_field", "send both 'rows' and 'cols' (an ordered circle grid) or neither")
     if rows is not None and kind != "circles":
         raise ApiError(422, "invalid_field", "'rows' and 'cols' apply to kind=circles only")
-    func = _detector("grid" if rows is not None else kind)
+    # the first call imports the detector module (and OpenCV): not on the event loop
+    func = await run_in_threadpool(_detector, "grid" if rows is not None else kind)
     data = await read_upload(state, image, "image")
     img = await ingest_image(state, data, "image")
     grey = img.decoded.grey
