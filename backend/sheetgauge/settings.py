@@ -44,7 +44,8 @@ class Settings(BaseSettings):
     job_timeout_s: float = Field(600.0, gt=0)
     job_max_attempts: int = Field(3, ge=1, description="Runs of a job interrupted by a crash.")
     sync_wait_s: float = Field(
-        2.0, ge=0, description="POST waits this long for a job before answering 202."
+        2.0, ge=0, description="POST waits this long for a job before answering 202 "
+        "(0: answers 202 at once with the record as stored, whatever the worker does meanwhile)."
     )
     worker_poll_s: float = Field(1.0, gt=0)
     enable_test_jobs: bool = Field(False, description="Allow the internal '_sleep' job kind (tests).")

@@ -11,7 +11,7 @@ import json
 import numpy as np
 import pytest
 
-from service_helpers import backlit_part, encode, error_code, png
+from service_helpers import backlit_part, encode, error_code, png, wait_status
 
 @pytest.fixture
 def api(shared_api):
@@ -193,12 +193,18 @@ def test_calibration_needs_three_images_of_one_size_and_a_plane_image(api):
 def test_activating_an_unfinished_or_unknown_calibration(api):
     r = api.post(f"/api/v1/calibrations/{'0' * 32}/activate")
     assert r.status_code == 404 and error_code(r) == "calibration_not_found"
+    # sync_wait_s = 0: the POST answers 202 with the stored (queued) record, never what
+    # the worker made of these random images meanwhile (that raced: 422 invalid_input)
     r = cal_post(api, json.dumps(CIRCLES))
-    assert r.status_code in (201, 202)
+    assert r.status_code == 202, r.text
     cal = r.json()
-    if cal["status"] != "done":
-        r = api.post(f"/api/v1/calibrations/{cal['id']}/activate")
-        assert r.status_code == 409 and error_code(r) == "calibration_not_ready"
+    assert cal["status"] == "queued" and cal["attempts"] == 0 and cal["active"] is False
+    r = api.post(f"/api/v1/calibrations/{cal['id']}/activate")  # queued, running or failed
+    assert r.status_code == 409 and error_code(r) == "calibration_not_ready"
+    final = wait_status(api, f"/api/v1/calibrations/{cal['id']}")
+    assert final["status"] == "failed"  # random images are no circle grid
+    r = api.post(f"/api/v1/calibrations/{cal['id']}/activate")
+    assert r.status_code == 409 and error_code(r) == "calibration_not_ready" and "failed" in r.json()["error"]["message"]
 
 
 @pytest.mark.parametrize(

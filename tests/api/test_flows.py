@@ -234,9 +234,10 @@ def test_calibration_upload_is_stored_as_a_job_with_its_images(api):
     files = [("images", (f"pose{i}.png", imgs[i], "image/png")) for i in range(3)]
     files.append(("plane_image", ("flat.png", png(80, 60, seed=9), "image/png")))
     r = api.post("/api/v1/calibrations", data={"target": json.dumps(target)}, files=files)
-    assert r.status_code in (201, 202), r.text
+    assert r.status_code == 202, r.text  # sync_wait_s = 0: the stored record, whatever the worker does
     cal = r.json()
-    assert cal["status"] in ("queued", "running", "done", "failed") and cal["active"] is False
+    assert cal["status"] == "queued" and cal["attempts"] == 0 and cal["active"] is False
+    assert r.headers["location"] == f"/api/v1/calibrations/{cal['id']}"
     assert [i["name"] for i in cal["images"]] == ["pose0.png", "pose1.png", "pose2.png"]
     assert cal["plane_image"]["name"] == "flat.png"
     assert cal["target"]["plate_thickness_mm"] == 0.0

@@ -48,12 +48,19 @@ IdPath = Annotated[str, Path(max_length=64)]
 INPUT_ERROR_CODES = {"invalid_input", "image_unreadable", "image_too_large", "image_depth_unsupported"}
 
 
-def respond_job(state, model, rec, to_dict, session_factory, schema) -> Response:
+def respond_job(state, model, rec, to_dict, session_factory, schema, *, waited: bool = True) -> Response:
     """201 with the finished record, 202 while it is queued/running, 422 for bad input.
-    The body goes through ``schema`` so it reads exactly like the record's GET."""
-    with session_factory() as s:  # closed before to_dict: no nested SQLite transactions
-        rec = s.get(model, rec.id)
-        attempts = job_attempts(s, rec.id)
+    The body goes through ``schema`` so it reads exactly like the record's GET.
+
+    ``waited=False`` (``sync_wait_s`` = 0: the POST does not wait for the job): always
+    202 with ``rec`` as it was stored (queued, 0 attempts), never a re-read, so the
+    answer does not depend on how far a worker got in the meantime."""
+    if waited:
+        with session_factory() as s:  # closed before to_dict: no nested SQLite transactions
+            rec = s.get(model, rec.id)
+            attempts = job_attempts(s, rec.id)
+    else:
+        attempts = 0
     body = to_dict(rec, attempts)
     if rec.status == "failed" and rec.error_code in INPUT_ERROR_CODES:
         return error_response(422, rec.error_code, f"{rec.error} ({model.__tablename__[:-1]} {rec.id} recorded as failed)")
@@ -109,8 +116,11 @@ async def post_measurement(
         thickness_source=source,
     )
     await run_in_threadpool(session.close)
-    rec = await wait_for_record(state, Measurement, m.id, state.settings.sync_wait_s)
-    return await run_in_threadpool(respond_job, state, Measurement, rec, measurement_dict, state.sessions, MeasurementSchema)
+    waited = state.settings.sync_wait_s > 0
+    rec = await wait_for_record(state, Measurement, m.id, state.settings.sync_wait_s) if waited else m
+    return await run_in_threadpool(
+        respond_job, state, Measurement, rec, measurement_dict, state.sessions, MeasurementSchema, waited=waited
+    )
 
 
 Verdict = Literal["pass", "fail"]
