@@ -54,7 +54,7 @@ __all__ = [
 ]
 
 METHODS = ("per_point", "distance_mean")
-_INV_SQRT2PI = 1.0 / np.sqrt(2.0 * np.pi)
+_INV_SQRT2PI = float(1.0 / np.sqrt(2.0 * np.pi))  # a Python float: keeps float32 arrays float32 (NEP 50)
 
 
 def _smooth_closed(P: np.ndarray, sigma_pts: float) -> np.ndarray:
@@ -252,7 +252,7 @@ def _gather(image, q, m, t, s_lo, s_hi, step, lateral, kappa_m=None):
     return vals.reshape(n, -1), s.reshape(n, -1), ok.reshape(n, -1).astype(np.float64), expected
 
 
-_AS_P = 0.3275911 / np.sqrt(2.0)
+_AS_P = float(0.3275911 / np.sqrt(2.0))  # Python float (NEP 50: an np.float64 would promote float32)
 _AS_A = (0.254829592, -0.284496736, 1.421413741, -1.453152027, 1.061405429)
 
 
