@@ -222,18 +222,45 @@ def _gray(image) -> np.ndarray:
     return img.astype(np.float32)
 
 
+def _hist_median(values: np.ndarray, counts: np.ndarray) -> float:
+    """Median of ``values`` (ascending) repeated ``counts`` times, as np.median."""
+    c = np.cumsum(counts)
+    n = int(c[-1])
+    a = values[np.searchsorted(c, (n - 1) // 2, side="right")]
+    b = values[np.searchsorted(c, n // 2, side="right")]
+    return float(0.5 * (a + b))
+
+
 def _levels(g: np.ndarray, full_scale: float) -> tuple[float, float, float]:
     """(dark, bright, level) of a backlit image: Otsu split, median of each side."""
     sub = g[::4, ::4] if g.size > 400_000 else g
     lo, hi = float(sub.min()), float(sub.max())
     if hi - lo < 1e-6:
         raise NoPartError("no part in the image: the image is uniform")
-    s8 = np.clip((sub - lo) * (255.0 / (hi - lo)), 0, 255).astype(np.uint8)
-    t8, _ = cv2.threshold(s8, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
-    t = lo + t8 * (hi - lo) / 255.0
-    dark = float(np.median(sub[sub <= t]))
-    bright = float(np.median(sub[sub > t])) if (sub > t).any() else hi
-    noise = float(1.4826 * np.median(np.abs(sub[sub > t] - bright))) if (sub > t).any() else 0.0
+    if sub.dtype == np.uint8:
+        # 8 bit: the same values through a look-up table and histogram medians
+        # (np.median's convention: the mean of the two middle values of an even count)
+        lut = np.clip((np.arange(256) - lo) * (255.0 / (hi - lo)), 0, 255).astype(np.uint8)
+        t8, _ = cv2.threshold(lut[sub], 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+        t = lo + t8 * (hi - lo) / 255.0
+        hist = np.bincount(sub.ravel(), minlength=256).astype(np.int64)
+        vals = np.arange(256, dtype=np.float64)
+        cut = int(np.floor(t)) + 1  # values <= t: 0 .. cut-1
+        dark = _hist_median(vals[:cut], hist[:cut])
+        if hist[cut:].sum():
+            bright = _hist_median(vals[cut:], hist[cut:])
+            dev = np.abs(vals[cut:] - bright)
+            order = np.argsort(dev, kind="stable")
+            noise = float(1.4826 * _hist_median(dev[order], hist[cut:][order]))
+        else:
+            bright, noise = hi, 0.0
+    else:
+        s8 = np.clip((sub - lo) * (255.0 / (hi - lo)), 0, 255).astype(np.uint8)
+        t8, _ = cv2.threshold(s8, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+        t = lo + t8 * (hi - lo) / 255.0
+        dark = float(np.median(sub[sub <= t]))
+        bright = float(np.median(sub[sub > t])) if (sub > t).any() else hi
+        noise = float(1.4826 * np.median(np.abs(sub[sub > t] - bright))) if (sub > t).any() else 0.0
     # (16-bit containers often hold 10-12-bit data: judge contrast against the
     # backlight's own level, not the container's full scale)
     if bright - dark < max(0.15 * abs(bright), 8.0 * noise, 1e-3 * full_scale):
@@ -444,7 +471,9 @@ def measure_part(
             xy1[~pf.ok] = np.nan
             win = min(int(np.ceil(1.5 * np.percentile(np.abs(delta), 99.5))) + 6, 40)
             d2 = np.concatenate([
-                wall_offsets_from_contour(camera, plane, Q[lab == i], mvec[lab == i], xy1[lab == i], T_geo, window=win)
+                # points predicted hidden by more than 1 px keep the prediction (hidden)
+                wall_offsets_from_contour(camera, plane, Q[lab == i], mvec[lab == i], xy1[lab == i], T_geo, window=win,
+                                          only=delta[lab == i] > -1.0)
                 for i in range(len(Ps))
             ])
             d2 = np.where(np.isfinite(d2), d2, delta)

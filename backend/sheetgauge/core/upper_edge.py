@@ -143,13 +143,23 @@ def predict_wall_offset(
     return (2 * a + k * v2) / (1 + k * a + root)
 
 
-def _ray_polyline(P: np.ndarray, m: np.ndarray, C: np.ndarray, window: int) -> np.ndarray:
+def _ray_polyline(P: np.ndarray, m: np.ndarray, C: np.ndarray, window: int, rows: np.ndarray | None = None) -> np.ndarray:
     """Signed offset s along m where the line ``P_i + s m_i`` crosses the closed
     polyline ``C`` (ordered like P), searching segments ``i-window .. i+window``; the
-    crossing nearest to P_i; NaN if none."""
-    n = len(P)
+    crossing nearest to P_i; NaN if none.  ``rows``: only these indices (NaN elsewhere)."""
+    n = len(C)
+    if rows is not None:
+        full = np.full(len(P), np.nan)
+        if len(rows):
+            full[rows] = _ray_polyline_rows(P[rows], m[rows], C, window, rows)
+        return full
+    return _ray_polyline_rows(P, m, C, window, np.arange(n))
+
+
+def _ray_polyline_rows(P, m, C, window, idx):
+    n = len(C)
     k = np.arange(-window, window + 1)
-    i0 = (np.arange(n)[:, None] + k[None, :]) % n
+    i0 = (idx[:, None] + k[None, :]) % n
     A = C[i0]
     B = C[(i0 + 1) % n]
     e = B - A
@@ -163,7 +173,7 @@ def _ray_polyline(P: np.ndarray, m: np.ndarray, C: np.ndarray, window: int) -> n
     ok = (u >= -1e-9) & (u <= 1 + 1e-9) & np.isfinite(sv)
     sv = np.where(ok, sv, np.inf)
     j = np.argmin(np.abs(sv), axis=1)
-    out = sv[np.arange(n), j]
+    out = sv[np.arange(len(P)), j]
     return np.where(np.isfinite(out), out, np.nan)
 
 
@@ -175,6 +185,7 @@ def wall_offsets_from_contour(
     xy_mm: np.ndarray,
     thickness_mm: float,
     window: int = 12,
+    only: np.ndarray | None = None,
 ) -> np.ndarray:
     """Exact crescent widths from a first estimate of the contour on the plane.
 
@@ -184,6 +195,7 @@ def wall_offsets_from_contour(
     (> 0 where the wall is visible).  Unlike :func:`predict_wall_offset` this needs no
     local curvature, so it holds near the ends of a small hole's crescent.
     ``xy_mm`` (N, 2) must be ordered like ``points_px`` (NaN rows are interpolated).
+    ``only`` (N,) bool: compute these points only (NaN elsewhere).
     """
     P = np.asarray(points_px, dtype=np.float64)
     X = np.asarray(xy_mm, dtype=np.float64).copy()
@@ -197,7 +209,8 @@ def wall_offsets_from_contour(
             X[bad, c] = np.interp(idx[bad], good, X[good, c], period=len(X))
     U = project_plane_points(camera, plane, X, thickness_mm)
     L = project_plane_points(camera, plane, X, 0.0)
-    return _ray_polyline(P, m_px, U, window) - _ray_polyline(P, m_px, L, window)
+    rows = None if only is None else np.flatnonzero(only)
+    return _ray_polyline(P, m_px, U, window, rows) - _ray_polyline(P, m_px, L, window, rows)
 
 
 @dataclass(frozen=True)
