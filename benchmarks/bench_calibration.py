@@ -15,7 +15,8 @@ Part B renders >= 12 poses of a 7x7 circle grid and of a ring-coded board with t
 station simulator (``sheetgauge.sim``: 3296 x 2472, 28 mm lens like paper 000, 1 grey
 level of read noise), calibrates, and compares with the truth.
 
-Run: ``python benchmarks/bench_calibration.py`` (``--quick`` for a shorter run).
+Run: ``python benchmarks/bench_calibration.py`` (``--quick`` for a shorter run,
+``--seeds=N`` for N extra noise draws of each coded-board calibration, default 3).
 """
 
 from __future__ import annotations
@@ -37,6 +38,8 @@ from sheetgauge.core.targets.codes import code_bits, sector_index  # noqa: E402
 from sheetgauge.core.targets.coded import detect_coded_targets  # noqa: E402
 
 QUICK = "--quick" in sys.argv
+# extra noise draws of the coded-board calibrations (same poses): bias or noise?
+N_SEEDS = 0 if QUICK else int(next((a.split("=")[1] for a in sys.argv if a.startswith("--seeds=")), "3"))
 
 # ------------------------------------------------------------------------------------
 # Part A: paper 001, sec. 3.2
@@ -276,9 +279,21 @@ def part_b() -> tuple[str, dict]:
                 ring_outer_radius_mm=20.0, plate_thickness_mm=2.0,
             ),
         ),
+        (
+            "coded board 7×9 (pitch 50 mm, radii 5/10/20 mm, plate 2 mm)",
+            CodedBoard.grid(
+                7, 9, 50.0, codes=preferred_codes(63), center_radius_mm=5.0, ring_inner_radius_mm=10.0,
+                ring_outer_radius_mm=20.0, plate_thickness_mm=2.0,
+            ),
+        ),
     ]
+    if QUICK:
+        targets = targets[:2]
     for label, tgt in targets:
         t0 = time.time()
+        if "7×9" in label:
+            rng = np.random.default_rng(7)  # the same poses as the 5×7 board
+            _poses(plane, targets[0][1], n_poses, rng)
         poses = _poses(plane, tgt, n_poses, rng)
         imgs, truths = [], []
         for k, p in enumerate(poses):
@@ -355,13 +370,30 @@ def part_b() -> tuple[str, dict]:
         lines.append(
             f"\nTruth: fx = fy = {cam.fx:.3f} px, principal point ({cam.principal_point_px[0]:.2f}, {cam.principal_point_px[1]:.2f}), "
             f"dist {[float(x) for x in np.round(cam.dist_coeffs, 6)]}, camera height {plane.camera_height_mm:.4f} mm. "
-            f"Estimated dist {[float(x) for x in np.round(res.camera.dist_coeffs, 6)]}; OpenCV std devs fx {sd['fx']:.3f} px, cx {sd['cx']:.3f} px, k1 {sd['k1']:.2e}. "
+            f"Estimated dist {[float(x) for x in np.round(res.camera.dist_coeffs, 6)]}; std devs (bundle Jacobian) fx {sd['fx']:.3f} px ({100 * sd['fx'] / cam.fx:.5f} %), cx {sd['cx']:.3f} px, k1 {sd['k1']:.2e}. "
+            f"Distortion model: {', '.join(f['coefficient'] + ' fixed at 0 (' + f['reason'] + ')' for f in res.fixed_distortion) or 'all five coefficients free'}. "
             f"Centre correction: mean {cc['mean_correction_px']:.4f} px, max {cc['max_correction_px']:.4f} px, "
             f"changed fx by {cc['fx_change_percent']:+.5f} % and the camera height by {cc['camera_height_change_mm']:+.4f} mm, "
             f"RMS {cc['rms_reprojection_before_px']:.4f} -> {cc['rms_reprojection_after_px']:.4f} px "
             f"({cc['iterations']} iterations). Render {t_render:.0f} s, detection {t_det:.0f} s, calibration incl. detection {t_cal:.0f} s. Rejected: "
             f"{[r['name'] + ': ' + r['reason'] for r in res.rejected_images] or 'none'}."
         )
+        if tdict["type"] == "coded_targets" and N_SEEDS > 0:
+            # bias or noise? the same poses with other noise draws
+            draws = [(100 * (res.camera.fx - cam.fx) / cam.fx, res.plane.camera_height_mm - plane.camera_height_mm)]
+            for s_ in range(1, N_SEEDS + 1):
+                ims = [(f"pose{k:02d}", render_target(cam, tgt, p, sensor=sensor, seed=1000 + k + 7919 * s_)[0]) for k, p in enumerate(poses)]
+                pm = render_target(cam, tgt, flat, sensor=sensor, seed=999 + 7919 * s_)[0]
+                rr = calibrate(ims, tdict, pm)
+                draws.append((100 * (rr.camera.fx - cam.fx) / cam.fx, rr.plane.camera_height_mm - plane.camera_height_mm))
+            fxs = np.array([d[0] for d in draws])
+            dhs = np.array([d[1] for d in draws])
+            lines.append(
+                f"\nNoise draws (same poses, {len(draws)} noise seeds): fx error {', '.join(f'{v:+.5f}' for v in fxs)} % "
+                f"(mean {fxs.mean():+.5f} %, sd {fxs.std(ddof=1):.5f} %; Jacobian std {100 * sd['fx'] / cam.fx:.5f} %), "
+                f"camera height error {', '.join(f'{v:+.4f}' for v in dhs)} mm (mean {dhs.mean():+.4f}, sd {dhs.std(ddof=1):.4f} mm)."
+            )
+            summary[label].update(fx_draws=fxs.tolist(), dh_draws=dhs.tolist())
     lines.append(
         "\nGoals at 1 grey level: focal length within 0.003 %, camera height within 0.02 mm, every centre within "
         "0.02 px of its true projection, mean reprojection error ≤ 0.02 px."
