@@ -186,6 +186,43 @@ def test_trend_gives_points_oldest_first_and_cp_cpk(api):
     assert none["n"] == 0 and none["points"] == [] and none["nominal"] is None
 
 
+
+def test_tolerances_are_signed_deviations_in_core_trend_and_csv(api):
+    """tol_lower/tol_upper are signed deviations from nominal everywhere: a one-sided band
+    (+0.01/+0.06) and an asymmetric one (-0.02/+0.08) give the same limits in the core's
+    pass/fail, the trend's Cp/Cpk and the CSV (a magnitude reading would put LSL at 15.99)."""
+    from sheetgauge.core.dimensions import check_tolerance
+    from sheetgauge.core.parts import PartProgram
+
+    prog = PartProgram.from_dict({**PLATE, "dimensions": [{**PLATE["dimensions"][0], "tol_lower": 0.01, "tol_upper": 0.06}]})
+    (dim,) = prog.to_dict()["dimensions"]
+    assert (dim["tol_lower"], dim["tol_upper"]) == (0.01, 0.06)  # the core keeps the signs
+    values = [16.02, 16.03, 16.005, 16.05, 16.04, 16.07, 16.035]
+    t0 = datetime(2026, 8, 1, tzinfo=UTC)
+    for i, v in enumerate(values):
+        dims = [{"name": "dA", "value": v, "nominal": 16.0, "tol_lower": 0.01, "tol_upper": 0.06,
+                 "pass": check_tolerance(v, 16.0, 0.01, 0.06)},
+                {"name": "L1", "value": 40.0 + v - 16.0, "nominal": 40.0, "tol_lower": -0.02, "tol_upper": 0.08,
+                 "pass": check_tolerance(40.0 + v - 16.0, 40.0, -0.02, 0.08)}]
+        insert_done_measurement(api, value=v, created_at=t0 + timedelta(minutes=i), dims=dims)
+    t = api.get("/api/v1/measurements/trend", params={"part_id": "P1", "dimension": "dA"}).json()
+    assert (t["tol_lower"], t["tol_upper"], t["lower_limit"], t["upper_limit"]) == (0.01, 0.06, 16.01, 16.06)
+    assert [p["pass"] for p in t["points"]] == [True, True, False, True, True, False, True]
+    assert all(p["pass"] == (16.01 <= p["value"] <= 16.06) for p in t["points"])
+    mean, sd = statistics.fmean(values), statistics.stdev(values)
+    assert math.isclose(t["cp"], 0.05 / (6 * sd), rel_tol=1e-9)
+    assert math.isclose(t["cpk"], min(16.06 - mean, mean - 16.01) / (3 * sd), rel_tol=1e-9)
+    rows = list(csv.DictReader(io.StringIO(api.get("/api/v1/measurements/export.csv").text)))
+    assert len(rows) == 2 * len(values)
+    for row in rows:
+        nominal, lo, hi = float(row["nominal"]), float(row["tol_lower"]), float(row["tol_upper"])
+        assert (float(row["lower_limit"]), float(row["upper_limit"])) == (round(nominal + lo, 9), round(nominal + hi, 9))
+        assert row["pass"] == ("true" if float(row["lower_limit"]) <= float(row["value"]) <= float(row["upper_limit"]) else "false")
+    assert {(r["dimension"], r["lower_limit"], r["upper_limit"]) for r in rows} == {("dA", "16.01", "16.06"), ("L1", "39.98", "40.08")}
+    spec = api.get("/openapi.json").json()
+    assert "nominal + tol_lower" in spec["components"]["schemas"]["Trend"]["properties"]["lower_limit"]["description"]
+    assert "signed deviations" in spec["components"]["schemas"]["Part"]["properties"]["program"]["description"]
+
 def insert_done_calibration(client) -> str:
     """A finished calibration record (a camera 500 mm above the plane, 160 x 120 px)."""
     result = {

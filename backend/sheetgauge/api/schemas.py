@@ -14,6 +14,14 @@ from pydantic import BaseModel, ConfigDict, Field
 JobStatus = Literal["queued", "running", "done", "failed"]
 Role = Literal["operator", "qa", "mes", "admin"]
 
+TOLERANCE_CONVENTION = (
+    "Tolerances are signed deviations from the nominal (core.dimensions): the limits are "
+    "nominal + tol_lower and nominal + tol_upper, and a dimension passes when "
+    "nominal + tol_lower <= value <= nominal + tol_upper. So tol_lower -0.05 / tol_upper 0.05 is "
+    "nominal ± 0.05, and 0.01 / 0.05 is a band from 0.01 to 0.05 above the nominal (tol_lower is "
+    "NOT a magnitude: 0.05 / 0.05 would be a zero-width band)."
+)
+
 
 class ErrorDetail(BaseModel):
     code: str = Field(description="stable snake_case code")
@@ -90,7 +98,9 @@ class Measurement(BaseModel):
     verdict: Literal["pass", "fail"] | None = None
     features: dict[str, Any] | None = None
     contours: list[Any] | None = None
-    dimensions: list[Any] | None = None
+    dimensions: list[Any] | None = Field(None, description=(
+        "each {name, value, nominal, tol_lower, tol_upper, pass, uncertainty, kind, features, status}, in "
+        "`units`. " + TOLERANCE_CONVENTION))
     timings_ms: dict[str, Any] | None = None
     error: str | None = None
     error_code: str | None = None
@@ -175,7 +185,10 @@ class Part(BaseModel):
     name: str
     version: int
     source: Literal["dxf", "json"]
-    program: dict[str, Any]
+    program: dict[str, Any] = Field(description=(
+        "the part program (core.parts.PartProgram): outer contour, holes, thickness_mm, "
+        "default_tolerance {lower, upper} and dimensions {name, kind, refs, nominal, tol_lower, tol_upper}, "
+        "lengths in mm. " + TOLERANCE_CONVENTION))
     created_at: datetime
     updated_at: datetime
     created_by: str | None = None
@@ -218,11 +231,13 @@ class Trend(BaseModel):
     part_id: str
     dimension: str
     points: list[TrendPoint]
-    nominal: float | None
-    tol_lower: float | None
-    tol_upper: float | None
+    nominal: float | None = Field(description="the dimension's nominal in the newest point's measurement")
+    tol_lower: float | None = Field(description="signed deviation from nominal of the lower limit (e.g. -0.05)")
+    tol_upper: float | None = Field(description="signed deviation from nominal of the upper limit (e.g. 0.05)")
+    lower_limit: float | None = Field(None, description="LSL = nominal + tol_lower")
+    upper_limit: float | None = Field(None, description="USL = nominal + tol_upper")
     mean: float | None
-    std: float | None
-    cp: float | None
-    cpk: float | None
+    std: float | None = Field(description="sample standard deviation (n - 1) of the points' values")
+    cp: float | None = Field(description="(USL - LSL) / (6 std); null with fewer than 2 points, no spread or no tolerance")
+    cpk: float | None = Field(description="min(USL - mean, mean - LSL) / (3 std); null like cp")
     n: int

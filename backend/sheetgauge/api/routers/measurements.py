@@ -19,7 +19,7 @@ from sheetgauge.api.deps import DbSession, State
 from sheetgauge.api.errors import ApiError, error_response
 from sheetgauge.api.routers._common import make_router
 from sheetgauge.api.schemas import Measurement as MeasurementSchema
-from sheetgauge.api.schemas import MeasurementPage, ReviewIn, Trend
+from sheetgauge.api.schemas import TOLERANCE_CONVENTION, MeasurementPage, ReviewIn, Trend
 from sheetgauge.api.services import (
     clean_text,
     create_measurement,
@@ -218,6 +218,8 @@ CSV_COLUMNS = [
     "nominal",
     "tol_lower",
     "tol_upper",
+    "lower_limit",
+    "upper_limit",
     "pass",
     "review_decision",
     "reviewed_by",
@@ -229,6 +231,9 @@ CSV_COLUMNS = [
     response_class=Response,
     responses={200: {"content": {"text/csv": {"schema": {"type": "string"}}}, "description": "CSV"}},
     summary="CSV export: one row per measurement x dimension",
+    description="Columns: " + ", ".join(f"`{c}`" for c in CSV_COLUMNS) + ". `tol_lower`/`tol_upper` are signed "
+    "deviations from `nominal` (e.g. -0.05 and 0.05); `lower_limit` = nominal + tol_lower and `upper_limit` = "
+    "nominal + tol_upper are the limits `pass` was judged against (value within them, ends included).",
 )
 def export_csv(
     session: DbSession,
@@ -258,12 +263,13 @@ def export_csv(
         tail = [review.get("decision", ""), review.get("by", "")]
         dims = (m.result or {}).get("dimensions") or []
         if not dims:
-            w.writerow(base + ["", "", "", "", "", ""] + tail)
+            w.writerow(base + [""] * 8 + tail)
         for d in dims:
+            lsl, usl = spec_limits(d.get("nominal"), d.get("tol_lower"), d.get("tol_upper"))
             w.writerow(
                 base
                 + [_csv(d.get(k)) for k in ("name", "value", "nominal", "tol_lower", "tol_upper")]
-                + [_csv(d.get("pass"))]
+                + [_csv(lsl), _csv(usl), _csv(d.get("pass"))]
                 + tail
             )
     return Response(
@@ -284,11 +290,14 @@ def _csv(v: Any) -> str:
 
 
 def spec_limits(nominal: float | None, tol_lower: float | None, tol_upper: float | None):
-    """(LSL, USL): tolerances are signed deviations from nominal (core.dimensions:
-    pass when nominal + tol_lower <= value <= nominal + tol_upper)."""
-    if nominal is None or tol_lower is None or tol_upper is None:
+    """(LSL, USL): tolerances are signed deviations from nominal, as in core.dimensions
+    (pass when nominal + tol_lower <= value <= nominal + tol_upper): -0.05/+0.05 is
+    nominal ± 0.05; +0.01/+0.05 is a one-sided band above the nominal. Rounded to 1e-9
+    (so 16 - 0.05 reads 15.95)."""
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+               for v in (nominal, tol_lower, tol_upper)):
         return None, None
-    return nominal + tol_lower, nominal + tol_upper
+    return round(nominal + tol_lower, 9), round(nominal + tol_upper, 9)
 
 
 def capability(values: list[float], lsl: float | None, usl: float | None):
@@ -305,7 +314,9 @@ def capability(values: list[float], lsl: float | None, usl: float | None):
     return mean, std, (usl - lsl) / (6 * std), min(usl - mean, mean - lsl) / (3 * std)
 
 
-@router.get("/measurements/trend", response_model=Trend, summary="One dimension over time, with Cp/Cpk")
+@router.get("/measurements/trend", response_model=Trend, summary="One dimension over time, with Cp/Cpk",
+            description="Done measurements of the part, oldest first. Cp/Cpk use the limits of the newest point's "
+            "dimension: LSL = nominal + tol_lower, USL = nominal + tol_upper. " + TOLERANCE_CONVENTION)
 def trend(
     session: DbSession,
     _p: AnyRole,
@@ -340,6 +351,8 @@ def trend(
         "nominal": nominal,
         "tol_lower": tl,
         "tol_upper": tu,
+        "lower_limit": lsl,
+        "upper_limit": usl,
         "mean": mean,
         "std": std,
         "cp": cp,

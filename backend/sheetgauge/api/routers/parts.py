@@ -14,7 +14,7 @@ from sheetgauge.api.deps import DbSession, State
 from sheetgauge.api.errors import ApiError
 from sheetgauge.api.routers._common import make_router
 from sheetgauge.api.schemas import Part as PartSchema
-from sheetgauge.api.schemas import PartList
+from sheetgauge.api.schemas import TOLERANCE_CONVENTION, PartList
 from sheetgauge.api.services import parse_float, read_upload
 from sheetgauge.jobs.tasks import jsonable
 from sheetgauge.store import audit
@@ -65,7 +65,7 @@ async def post_part(
     principal: Admin,
     name: Annotated[str, Form(min_length=1, max_length=200)],
     dxf: Annotated[UploadFile | str | None, File(description="a DXF drawing of the part")] = None,
-    program: Annotated[str | None, Form(max_length=5_000_000, description="part program JSON")] = None,
+    program: Annotated[str | None, Form(max_length=5_000_000, description="part program JSON. " + TOLERANCE_CONVENTION)] = None,
     thickness_mm: Annotated[str | None, Form(max_length=64, description="part thickness (a DXF has none)")] = None,
 ) -> dict:
     thickness = parse_float(thickness_mm, "thickness_mm", minimum=0.0)
@@ -141,7 +141,9 @@ def get_part(part_id: IdPath, session: DbSession, _p: AnyRole) -> dict:
     return _out(_get(session, part_id))
 
 
-@router.put("/parts/{part_id}", response_model=PartSchema, summary="Update a part program (new version)")
+@router.put("/parts/{part_id}", response_model=PartSchema, summary="Update a part program (new version)",
+            description="JSON: `name` and any part program fields to replace (e.g. `dimensions`, "
+            "`default_tolerance` {lower, upper}). " + TOLERANCE_CONVENTION)
 def put_part(part_id: IdPath, body: dict[str, Any], session: DbSession, principal: Admin) -> dict:
     p = _get(session, part_id)
     name = body.get("name", p.name)
