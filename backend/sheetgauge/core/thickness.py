@@ -75,10 +75,18 @@ def to_plane_near(
     px = np.asarray(points_px, dtype=np.float64).reshape(-1, 2)
     X = np.asarray(seed_xy0, dtype=np.float64).reshape(-1, 2).copy()
     eps = 1e-3  # mm
+    R, t0 = plane.R, plane.tvec
+
+    def proj(x, y):
+        # project_plane_points at height 0, element-wise (an (N,3)@(3,3) product goes to
+        # BLAS, whose threads cost more than the product on a loaded machine)
+        cam = np.stack([R[i, 0] * x + R[i, 1] * y + t0[i] for i in range(3)], axis=1)
+        return camera.project(cam)
+
     for _ in range(iters):
-        u = project_plane_points(camera, plane, X, 0.0)
-        ux = project_plane_points(camera, plane, X + [eps, 0.0], 0.0)
-        uy = project_plane_points(camera, plane, X + [0.0, eps], 0.0)
+        u = proj(X[:, 0], X[:, 1])
+        ux = proj(X[:, 0] + eps, X[:, 1])
+        uy = proj(X[:, 0], X[:, 1] + eps)
         a, c = (ux - u)[:, 0] / eps, (ux - u)[:, 1] / eps
         b, d = (uy - u)[:, 0] / eps, (uy - u)[:, 1] / eps
         r = px - u
@@ -100,7 +108,7 @@ def to_plane_fast(camera: CameraModel, plane: PlanePose, points_px: np.ndarray, 
     n = plane.normal_toward_camera
     sc = (n @ plane.tvec) / (d @ n)
     X = d * sc[:, None]
-    seed = ((X - plane.tvec) @ plane.R)[:, :2]
+    seed = np.einsum("ij,jk->ik", X - plane.tvec, plane.R[:, :2])  # R^T (X - t), no BLAS
     return to_plane_near(camera, plane, px, seed, height_mm, iters=iters)
 
 
