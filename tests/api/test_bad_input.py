@@ -236,13 +236,27 @@ def test_bad_review_bodies(api):
 
 
 def test_review_of_an_unfinished_measurement_is_409(api):
+    from sheetgauge.store.db import session_scope
+    from sheetgauge.store.models import Measurement
+
     r = post_measurement(api, png())
+    assert r.status_code == 202 and r.json()["status"] == "queued"
     m = r.json()
-    if m["status"] != "done":
-        r = api.post(f"/api/v1/measurements/{m['id']}/review", json={"decision": "accepted", "comment": "ok"})
-        assert r.status_code in (409, 200)
-        if r.status_code == 409:
-            assert error_code(r) == "not_reviewable"
+    # the POSTed record races its worker; rows held in each unfinished state do not
+    held = {}
+    with session_scope(api.app.state.sheetgauge.sessions) as s:
+        for status in ("queued", "running", "failed"):
+            row = Measurement(image_sha256=m["image_sha256"], image_width=160, image_height=120, units="px", status=status)
+            s.add(row)
+            s.flush()
+            held[status] = row.id
+    for status, mid in held.items():
+        r = api.post(f"/api/v1/measurements/{mid}/review", json={"decision": "accepted", "comment": "ok"})
+        assert r.status_code == 409 and error_code(r) == "not_reviewable" and status in r.json()["error"]["message"]
+        assert api.get(f"/api/v1/measurements/{mid}").json()["review"] is None
+    final = wait_status(api, f"/api/v1/measurements/{m['id']}")
+    r = api.post(f"/api/v1/measurements/{m['id']}/review", json={"decision": "accepted", "comment": "ok"})
+    assert r.status_code == (200 if final["status"] == "done" else 409), r.text
 
 
 def test_bad_key_requests(api):
