@@ -90,10 +90,21 @@ def test_concurrent_part_uploads_and_reads_on_a_cold_server(live_server_factory,
 
 
 @pytest.fixture
-def loop_watch(api):
-    """Record every SQL statement and image-store write made on the event loop's thread."""
+def loop_watch(api, monkeypatch):
+    """Record every SQL statement, image-store write and file opened on the event loop's thread."""
+    import builtins
+
     state = api.app.state.sheetgauge
     on_loop: list[str] = []
+    for mod in (builtins, io):
+        real_open = mod.open
+
+        def watched_open(file, *a, _real=real_open, **kw):
+            if asyncio._get_running_loop() is not None:
+                on_loop.append(f"open({file!r})")
+            return _real(file, *a, **kw)
+
+        monkeypatch.setattr(mod, "open", watched_open)
 
     def in_loop() -> bool:
         return asyncio._get_running_loop() is not None  # set only in the loop's own thread
@@ -150,4 +161,24 @@ def test_no_endpoint_touches_the_database_or_the_image_store_on_the_event_loop(a
         r = api.get(path)
         assert r.status_code == 200, (path, r.text)
     assert api.get("/api/v1/parts", headers=auth("wrong key")).status_code == 401
+    assert loop_watch == [], f"blocking work on the event loop: {loop_watch}"
+
+
+def test_no_device_endpoint_blocks_the_event_loop(api, loop_watch):
+    """The simulated station: building it, the laser store's files, a capture and its record."""
+    from sheetgauge.api.routers.devices import close_station
+
+    try:
+        r = api.get("/api/v1/devices", params={"probe": "false"})
+        assert r.status_code == 200, r.text
+        r = api.post("/api/v1/devices/laser/calibration/points", json={"height_mm": 0.0})
+        assert r.status_code in (201, 422), r.text  # 422: the default scene's spot missed the gauge
+        r = api.post("/api/v1/captures", json={"calibration_id": "none"})  # laser thickness: factory calibration
+        assert r.status_code in (201, 202), r.text
+        assert r.json()["thickness_source"] == "laser" and r.json()["capture"]["backlit_sha256"]
+        r = api.post("/api/v1/captures", json={"calibration_id": "none", "thickness_mm": 2.0})
+        assert r.status_code in (201, 202), r.text
+        assert api.get("/api/v1/devices", params={"probe": "false"}).json()["laser_calibration"] is not None
+    finally:
+        close_station(api.app)
     assert loop_watch == [], f"blocking work on the event loop: {loop_watch}"

@@ -252,17 +252,18 @@ async def post_capture(
         session.close()
         return m.id
 
-    def load(record_id: str):
+    def respond(record_id: str) -> JSONResponse:
+        # the record (contours included) is encoded here too: CPU work, off the event loop
         with state.sessions() as s:
             rec = s.get(Measurement, record_id)
-            return rec, measurement_dict(rec, job_attempts(s, rec.id))
+            out = measurement_dict(rec, job_attempts(s, rec.id))
+        out["capture"] = capture
+        status = 201 if rec.status in ("done", "failed") else 202
+        return JSONResponse(jsonable_encoder(out), status_code=status, headers={"Location": f"/api/v1/measurements/{rec.id}"})
 
     m_id = await run_in_threadpool(store)
     rec = await wait_for_record(state, Measurement, m_id, state.settings.sync_wait_s)
-    rec, out = await run_in_threadpool(load, rec.id)
-    out["capture"] = capture
-    status = 201 if rec.status in ("done", "failed") else 202
-    return JSONResponse(jsonable_encoder(out), status_code=status, headers={"Location": f"/api/v1/measurements/{rec.id}"})
+    return await run_in_threadpool(respond, rec.id)
 
 
 # --- the laser calibration ------------------------------------------------------------------
