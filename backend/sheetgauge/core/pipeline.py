@@ -24,6 +24,7 @@ plane, else px.  Everything is vectorised over edge points.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -291,7 +292,11 @@ def _iso_refine(g, P, m, level, span=2.5, step=0.25):
 
 
 def _find_contours(g: np.ndarray, level: float, opt: MeasureOptions):
-    mask = (g < level).astype(np.uint8)
+    if g.dtype == np.uint8:
+        # g < level  <=>  not g > ceil(level) - 1 for integers (one pass, no temporaries)
+        mask = cv2.threshold(g, math.ceil(level) - 1, 1, cv2.THRESH_BINARY_INV)[1]
+    else:
+        mask = (g < level).astype(np.uint8)
     cs, hier = cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
     if not cs:
         raise NoPartError("no part in the image: nothing darker than the backlight")

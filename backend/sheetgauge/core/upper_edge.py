@@ -253,7 +253,9 @@ def _gather(image, q, m, t, s_lo, s_hi, step, lateral, kappa_m=None):
     ok = (ix >= 0) & (ix < w) & (iy >= 0) & (iy < h) & inside[:, :, None]
     ixc = np.clip(ix, 0, w - 1)
     iyc = np.clip(iy, 0, h - 1)
-    vals = image[iyc, ixc].astype(np.float64)
+    iyc *= w
+    iyc += ixc
+    vals = np.ascontiguousarray(image).reshape(-1).take(iyc).astype(np.float32)  # flat take: one index array
     dx = ix - q[:, None, None, 0]
     dy = iy - q[:, None, None, 1]
     s = dx * m[:, None, None, 0] + dy * m[:, None, None, 1]
@@ -262,7 +264,8 @@ def _gather(image, q, m, t, s_lo, s_hi, step, lateral, kappa_m=None):
         s = s - 0.5 * np.asarray(kappa_m, dtype=np.float64)[:, None, None] * lat * lat
     n = len(q)
     expected = inside.sum(axis=1) * L.shape[-1]
-    return vals.reshape(n, -1), s.reshape(n, -1), ok.reshape(n, -1).astype(np.float64), expected
+    # float32 (what the fits use): exact for 8/16-bit greys and the 0/1 weights
+    return vals.reshape(n, -1), s.reshape(n, -1).astype(np.float32), ok.reshape(n, -1).astype(np.float32), expected
 
 
 _AS_P = float(0.3275911 / np.sqrt(2.0))  # Python float (NEP 50: an np.float64 would promote float32)
@@ -473,7 +476,7 @@ def crescent_scale(
     fs = np.asarray(fs, dtype=np.float64)
     kmax = float(ks.max())
     y, s, w, _ = _gather(np.asarray(image), q, m, t, -search - kmax * d - half_len, search + half_len + kmax * d, step, lateral)
-    y, s, w = y.astype(np.float32), s.astype(np.float32), w.astype(np.float32)
+    y, s, w = y.astype(np.float32, copy=False), s.astype(np.float32, copy=False), w.astype(np.float32, copy=False)
     nk, nf = len(ks), len(fs)
     reps = nk * nf
     D = np.repeat(np.repeat(ks, nf), n) * np.tile(d, reps)
@@ -534,7 +537,7 @@ def fit_edge_profiles(
     s_hi = search + half_len + delta  # the threshold contour may lie on either edge
     y, s, wgt, expected = _gather(img, q, m, t, s_lo, s_hi, step, lateral, kappa_m)
     # float32 halves the memory traffic; offsets of a few px keep ~1e-6 px resolution
-    y, s, wgt = y.astype(np.float32), s.astype(np.float32), wgt.astype(np.float32)
+    y, s, wgt = y.astype(np.float32, copy=False), s.astype(np.float32, copy=False), wgt.astype(np.float32, copy=False)
 
     sigma = np.full(n, 1.0 if sigma_px is None else float(sigma_px))
     fit_sigma = sigma_px is None
