@@ -249,20 +249,25 @@ async def post_capture(
                               "laser_calibration_id": capture.get("laser_calibration_id"),
                               "warnings": capture["warnings"]})
         session.commit()
-        session.close()
-        return m.id
+        session.close()  # expire_on_commit=False: ``m`` keeps what was stored
+        return m
 
-    def respond(record_id: str) -> JSONResponse:
+    def respond(record_id: str, stored: Measurement | None = None) -> JSONResponse:
         # the record (contours included) is encoded here too: CPU work, off the event loop
-        with state.sessions() as s:
-            rec = s.get(Measurement, record_id)
-            out = measurement_dict(rec, job_attempts(s, rec.id))
+        if stored is not None:  # sync_wait_s = 0: the record as stored, whatever the worker did since
+            rec, out = stored, measurement_dict(stored, 0)
+        else:
+            with state.sessions() as s:
+                rec = s.get(Measurement, record_id)
+                out = measurement_dict(rec, job_attempts(s, rec.id))
         out["capture"] = capture
         status = 201 if rec.status in ("done", "failed") else 202
         return JSONResponse(jsonable_encoder(out), status_code=status, headers={"Location": f"/api/v1/measurements/{rec.id}"})
 
-    m_id = await run_in_threadpool(store)
-    rec = await wait_for_record(state, Measurement, m_id, state.settings.sync_wait_s)
+    m = await run_in_threadpool(store)
+    if state.settings.sync_wait_s <= 0:
+        return await run_in_threadpool(respond, m.id, m)
+    rec = await wait_for_record(state, Measurement, m.id, state.settings.sync_wait_s)
     return await run_in_threadpool(respond, rec.id)
 
 
