@@ -492,7 +492,8 @@ def test_server_failures_give_readable_messages(page, server, px_measurement):
 
 def test_tolerance_states_and_limits(page, server):
     """pass / near the limit (more than 80 % of the half band used) / fail / missing, with
-    tol_lower signed or as a magnitude (the service reads both as below the nominal)."""
+    tol_lower/tol_upper signed deviations from the nominal, as the core and service read them
+    (a one-sided band +0.01/+0.06 lies wholly above the nominal)."""
     page.goto(server.url + "/")
     got = page.evaluate(
         """async () => { const u = await import('/app/ui.js');
@@ -503,7 +504,9 @@ def test_tolerance_states_and_limits(page, server):
           server_fail: u.toleranceState(d(10.0, { pass: false })), missing: u.toleranceState(d(null, { pass: false })),
           status_missing: u.toleranceState(d(10.0, { status: 'missing', pass: false })),
           no_program: u.toleranceState({ name: 'x', value: 3, nominal: null, tol_lower: null, tol_upper: null, pass: null }),
-          limits_signed: u.limitsOf(d(10)), limits_magnitude: u.limitsOf(d(10, { tol_lower: 0.05 })),
+          limits_signed: u.limitsOf(d(10)), limits_one_sided: u.limitsOf(d(10, { tol_lower: 0.01, tol_upper: 0.06 })),
+          one_sided_below: u.toleranceState(d(10.0, { tol_lower: 0.01, tol_upper: 0.06, pass: false })),
+          tol_one_sided: u.fmtTol(d(10, { tol_lower: 0.01, tol_upper: 0.06 })),
           tol_sym: u.fmtTol(d(10)), tol_asym: u.fmtTol(d(10, { tol_lower: -0.02, tol_upper: 0.04 })),
         }; }"""
     )
@@ -512,5 +515,7 @@ def test_tolerance_states_and_limits(page, server):
     assert got["over"] == "fail" and got["server_fail"] == "fail"
     assert got["missing"] == "missing" and got["status_missing"] == "missing"
     assert got["no_program"] == "none"
-    assert got["limits_signed"] == pytest.approx([9.95, 10.05]) and got["limits_magnitude"] == pytest.approx([9.95, 10.05])
+    assert got["limits_signed"] == pytest.approx([9.95, 10.05])
+    assert got["limits_one_sided"] == pytest.approx([10.01, 10.06]) and got["one_sided_below"] == "fail"
+    assert got["tol_one_sided"] == "+0.010/+0.060"
     assert got["tol_sym"] == "±0.050" and got["tol_asym"] == "−0.020/+0.040"

@@ -66,21 +66,23 @@ export function shortId(id) { return id === undefined || id === null ? '—' : S
 
 /**
  * Absolute tolerance limits [lo, hi] of a dimension, or null without a program.
- * `tol_lower`/`tol_upper` are deviations from the nominal; the lower one may be given
- * signed (-0.1) or as a magnitude (0.1), both meaning 0.1 below (as the service reads
- * them for Cp/Cpk): the accepted range is nominal - |tol_lower| … nominal + |tol_upper|.
+ * `tol_lower`/`tol_upper` are signed deviations from the nominal, as the core and the
+ * service define them: the accepted range is nominal + tol_lower … nominal + tol_upper
+ * (so a one-sided band +0.01/+0.06 lies wholly above the nominal).
  */
 export function limitsOf(d) {
   if (d.nominal === null || d.nominal === undefined) return null;
   if (d.tol_lower === null || d.tol_lower === undefined || d.tol_upper === null || d.tol_upper === undefined) return null;
-  return [d.nominal - Math.abs(d.tol_lower), d.nominal + Math.abs(d.tol_upper)];
+  return [d.nominal + d.tol_lower, d.nominal + d.tol_upper];
 }
 
-/** "±0.050" or "−0.020/+0.050" */
+const signed = (v, digits) => `${v < 0 ? '−' : '+'}${Math.abs(v).toFixed(digits)}`;
+
+/** "±0.050" for a symmetric band, else both signed deviations: "−0.020/+0.050", "+0.010/+0.060" */
 export function fmtTol(d, digits = 3) {
   if (d.tol_lower === null || d.tol_lower === undefined || d.tol_upper === null || d.tol_upper === undefined) return '—';
-  const lo = Math.abs(d.tol_lower); const hi = Math.abs(d.tol_upper);
-  return Math.abs(lo - hi) < 1e-12 ? `±${hi.toFixed(digits)}` : `−${lo.toFixed(digits)}/+${hi.toFixed(digits)}`;
+  const lo = d.tol_lower; const hi = d.tol_upper;
+  return Math.abs(lo + hi) < 1e-12 && hi >= 0 ? `±${hi.toFixed(digits)}` : `${signed(lo, digits)}/${signed(hi, digits)}`;
 }
 
 // A dimension is "near the limit" when it passes but has used more than this share of
