@@ -52,7 +52,7 @@ def test_unreadable_coded_image_gives_no_targets_not_wrong_codes(api_sqlite):
 
 def test_detect_circles_over_http(api_sqlite):
     from sheetgauge.core.camera import CameraModel, project_plane_points
-    from sheetgauge.core.targets.synth import CircleGridPattern, circle_grid_image, look_at_pose
+    from sheetgauge.sim.reference_render import CircleGridPattern, circle_grid_image, look_at_pose
 
     cam = CameraModel.from_focal(8.0, 0.0055, (640, 480), (-0.06, 0.05, 0.0, 0.0, 0.0), (322.7, 236.1))
     grid = CircleGridPattern(rows=7, cols=7, pitch_mm=10.0, diameter_mm=5.0)

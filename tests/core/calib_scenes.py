@@ -1,12 +1,12 @@
 """Small synthetic target scenes shared by the target and calibration tests (rendered
-exactly by ``core.targets.synth``: 8x fine grid near edges, Gaussian PSF, noise)."""
+exactly by ``sim.reference_render``: 8x fine grid near edges, Gaussian PSF, noise)."""
 
 from functools import lru_cache
 
 import numpy as np
 
 from sheetgauge.core.camera import CameraModel
-from sheetgauge.core.targets.synth import CircleGridPattern, circle_grid_image, look_at_pose
+from sheetgauge.sim.reference_render import CircleGridPattern, circle_grid_image, look_at_pose
 
 GRID = CircleGridPattern(rows=7, cols=7, pitch_mm=10.0, diameter_mm=5.0)
 GRID_JSON = {"type": "circle_grid", "rows": 7, "cols": 7, "pitch_mm": 10.0, "diameter_mm": 5.0, "plate_thickness_mm": 0.0}

@@ -17,7 +17,7 @@ from sheetgauge.core.calibration import (
     calibrate,
 )
 from sheetgauge.core.camera import CameraModel, project_plane_points
-from sheetgauge.core.targets.synth import look_at_pose
+from sheetgauge.sim.reference_render import look_at_pose
 
 GRID = {"type": "circle_grid", "rows": 5, "cols": 6, "pitch_mm": 10.0, "diameter_mm": 5.0, "plate_thickness_mm": 0.0}
 POSES = [

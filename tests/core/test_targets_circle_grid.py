@@ -10,7 +10,7 @@ import pytest
 from sheetgauge.core.camera import project_plane_points
 from sheetgauge.core.ellipses import conic_center, fit_ellipses_batch
 from sheetgauge.core.targets.circle_grid import CircleGridNotFound, detect_circle_grid, detect_circles
-from sheetgauge.core.targets.synth import circle_grid_image, look_at_pose
+from sheetgauge.sim.reference_render import circle_grid_image, look_at_pose
 
 sys.path.insert(0, str(Path(__file__).parent))
 from calib_scenes import GRID, small_camera  # noqa: E402

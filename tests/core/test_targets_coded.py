@@ -11,7 +11,7 @@ from sheetgauge.core.camera import CameraModel, project_plane_points
 from sheetgauge.core.targets.board import CodedBoardLayout
 from sheetgauge.core.targets.codes import valid_codes
 from sheetgauge.core.targets.coded import detect_coded_targets
-from sheetgauge.core.targets.synth import CodedBoardPattern, coded_board_image, look_at_pose
+from sheetgauge.sim.reference_render import CodedBoardPattern, coded_board_image, look_at_pose
 
 
 def _view(img: np.ndarray, H: np.ndarray, size, blur: float = 0.8, noise: float = 1.0, seed: int = 0) -> np.ndarray:
