@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import threading
 import uuid
 from datetime import UTC, datetime
@@ -21,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from sheetgauge.core.thickness import LaserCalibration, LaserSpot, LaserSpotError, locate_laser_spot
+from sheetgauge.fileio import atomic_write_bytes
 
 __all__ = ["LaserCalibrationStore", "SpotThickness", "thickness_from_spot"]
 
@@ -30,20 +30,7 @@ def _now() -> str:
 
 
 def _write_json(path: Path, data) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".json")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=1)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    atomic_write_bytes(path, json.dumps(data, indent=1).encode("utf-8"))
 
 
 class LaserCalibrationStore:

@@ -8,9 +8,9 @@ SHA-256 of the bytes, so a file is never rewritten and duplicates are stored onc
 from __future__ import annotations
 
 import hashlib
-import os
-import tempfile
 from pathlib import Path
+
+from sheetgauge.fileio import atomic_write_bytes
 
 EXT = {"png": "png", "tiff": "tif", "bmp": "bmp", "jpeg": "jpg", "dxf": "dxf"}
 
@@ -28,25 +28,7 @@ class ImageStore:
         path = self.path_for(sha, fmt)
         if path.exists() and path.stat().st_size == len(data):
             return sha
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".part")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                f.write(data)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            try:
-                os.unlink(tmp)
-            except FileNotFoundError:
-                pass
-            raise
-        dfd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(dfd)
-        finally:
-            os.close(dfd)
+        atomic_write_bytes(path, data)
         return sha
 
     def get(self, sha256: str, fmt: str) -> bytes:
