@@ -10,6 +10,22 @@ ROLES = ("operator", "qa", "mes", "admin")
 ADMIN_KEY = "test-admin-key-0123456789abcdef"
 
 
+# A 100 x 60 mm plate with one 16 mm hole: the part program the API tests store.
+PLATE = {
+    "name": "plate",
+    "thickness_mm": 2.0,
+    "default_tolerance": {"lower": -0.1, "upper": 0.1},
+    "outer": [
+        {"type": "line", "start": [0, 0], "end": [100, 0]},
+        {"type": "line", "start": [100, 0], "end": [100, 60]},
+        {"type": "line", "start": [100, 60], "end": [0, 60]},
+        {"type": "line", "start": [0, 60], "end": [0, 0]},
+    ],
+    "holes": [{"name": "A", "type": "circle", "center": [50, 30], "diameter": 16.0}],
+    "dimensions": [{"name": "dA", "kind": "diameter", "refs": ["A"], "nominal": 16.0, "tol_lower": -0.05, "tol_upper": 0.05}],
+}
+
+
 def encode(img: np.ndarray, ext: str, params: list[int] | None = None) -> bytes:
     import cv2
 

@@ -12,23 +12,10 @@ from datetime import UTC, datetime, timedelta
 
 import pytest
 
-from service_helpers import auth, error_code, png, wait_status
+from service_helpers import PLATE, auth, error_code, png, wait_status
 from sheetgauge.store.db import session_scope
 from sheetgauge.store.models import Calibration, Measurement, StoredImage
 
-PLATE = {
-    "name": "plate",
-    "thickness_mm": 2.0,
-    "default_tolerance": {"lower": -0.1, "upper": 0.1},
-    "outer": [
-        {"type": "line", "start": [0, 0], "end": [100, 0]},
-        {"type": "line", "start": [100, 0], "end": [100, 60]},
-        {"type": "line", "start": [100, 60], "end": [0, 60]},
-        {"type": "line", "start": [0, 60], "end": [0, 0]},
-    ],
-    "holes": [{"name": "A", "type": "circle", "center": [50, 30], "diameter": 16.0}],
-    "dimensions": [{"name": "dA", "kind": "diameter", "refs": ["A"], "nominal": 16.0, "tol_lower": -0.05, "tol_upper": 0.05}],
-}
 
 
 def sessions(client):
