@@ -43,12 +43,18 @@ function renderNav(active) {
 }
 
 function signOut() {
+  signedOutReason = null; // signing out on purpose needs no explanation
   clearKey();
   session.me = null;
   location.hash = '#/signin';
 }
 
+// Why the session ended (a revoked key, a restarted server): kept until the next sign-in,
+// so a later navigation to the sign-in page (or a second 401 in flight) still says why.
+let signedOutReason = null;
+
 function renderSignIn(message) {
+  message = message || signedOutReason;
   renderNav(null);
   const keyInput = h('input', { type: 'password', name: 'api_key', autocomplete: 'off', required: true, placeholder: 'API key', 'data-testid': 'api-key', autofocus: true });
   const msg = h('div', message ? errorBox(message) : null);
@@ -64,6 +70,7 @@ function renderSignIn(message) {
         const me = await api('/me', { key });
         setKey(key);
         session.me = me;
+        signedOutReason = null;
         const first = allowedViews()[0];
         location.hash = `#/${first ? first.path : 'history'}`;
         route();
@@ -119,7 +126,8 @@ setUnauthorizedHandler((err) => {
   // the key was revoked or the server restarted without it: back to sign-in, say why
   clearKey();
   session.me = null;
-  renderSignIn(new Error(`You were signed out: ${err.message}`));
+  signedOutReason = new Error(`You were signed out: ${err.message}`);
+  renderSignIn();
 });
 
 window.addEventListener('error', (e) => banner(`Unexpected error: ${e.message}`));
