@@ -331,6 +331,23 @@ class ImageReport:
     object_points_mm: np.ndarray = field(repr=False)
     center_correction_px: np.ndarray = field(repr=False)
 
+    @classmethod
+    def from_residuals(cls, name: str, obs, points_px: np.ndarray, residuals_px: np.ndarray) -> "ImageReport":
+        """The report of one image from its centres and their reprojection residuals
+        (mean: paper 000 eq. 14; RMS as OpenCV reports it)."""
+        d = np.linalg.norm(residuals_px, axis=1)
+        return cls(
+            name=name,
+            points_found=len(points_px),
+            points_expected=obs.expected,
+            mean_reprojection_px=float(d.mean()),
+            rms_reprojection_px=float(np.sqrt(np.mean(d**2))),
+            points_px=points_px,
+            residuals_px=residuals_px,
+            object_points_mm=obs.object_mm,
+            center_correction_px=obs.measured_px - points_px,
+        )
+
     def to_dict(self) -> dict:
         return {
             "name": self.name,
@@ -694,21 +711,8 @@ def calibrate(
     all_err = []
     for o, p, r, t in zip(obs, points, rv, tv):
         e = _errors(p, o.object_mm, cam, r, t)
-        d = np.linalg.norm(e, axis=1)
         all_err.append(e)
-        reports.append(
-            ImageReport(
-                name=o.name,
-                points_found=len(p),
-                points_expected=o.expected,
-                mean_reprojection_px=float(d.mean()),
-                rms_reprojection_px=float(np.sqrt(np.mean(d**2))),
-                points_px=p,
-                residuals_px=e,
-                object_points_mm=o.object_mm,
-                center_correction_px=o.measured_px - p,
-            )
-        )
+        reports.append(ImageReport.from_residuals(o.name, o, p, e))
     E = np.concatenate(all_err)
     dn = np.linalg.norm(E, axis=1)
     rms = float(np.sqrt(np.mean(dn**2)))
@@ -720,18 +724,7 @@ def calibrate(
     pobs = det.plane.using_radial() if coded_centers == "radial" else det.plane
     prv, ptv, ppx = _solve_plane(cam, pobs, correct_center_bias)
     pe = _errors(ppx, pobs.object_mm, cam, prv, ptv)
-    pd = np.linalg.norm(pe, axis=1)
-    plane_report = ImageReport(
-        name="plane_image",
-        points_found=len(ppx),
-        points_expected=pobs.expected,
-        mean_reprojection_px=float(pd.mean()),
-        rms_reprojection_px=float(np.sqrt(np.mean(pd**2))),
-        points_px=ppx,
-        residuals_px=pe,
-        object_points_mm=pobs.object_mm,
-        center_correction_px=pobs.measured_px - ppx,
-    )
+    plane_report = ImageReport.from_residuals("plane_image", pobs, ppx, pe)
     pattern_plane = PlanePose(prv, ptv)
     plane = pattern_plane.raised(-spec.plate_thickness_mm)  # the pattern is plate_thickness above the plane
 
