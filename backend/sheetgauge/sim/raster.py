@@ -53,7 +53,13 @@ import math
 import numpy as np
 from scipy.special import ndtr
 
-__all__ = ["polygon_coverage", "blurred_coverage", "coverage_window", "shoelace_area", "orient"]
+__all__ = ["polygon_coverage", "blurred_coverage", "coverage_window", "shoelace_area", "orient",
+           "OUTLINE_STEP_PX", "OUTLINE_SAGITTA_PX"]
+
+# How finely curved outlines (arcs, projected circles) are turned into polygons before
+# rasterising, in image pixels: at most this step along the curve and this chord sagitta.
+OUTLINE_STEP_PX = 0.25
+OUTLINE_SAGITTA_PX = 1e-4
 
 
 def shoelace_area(poly: np.ndarray) -> float:

@@ -54,7 +54,7 @@ import numpy as np
 from sheetgauge.core.camera import CameraModel, PlanePose, project_plane_points
 
 from .geometry import Arc, CircleHole, Contour, Line, Part, SlotHole
-from .raster import blurred_coverage, polygon_coverage, shoelace_area
+from .raster import OUTLINE_SAGITTA_PX, OUTLINE_STEP_PX, blurred_coverage, polygon_coverage, shoelace_area
 from .sensor import Backlight, Sensor, expose, gaussian_blur
 from .truth import Record, fit_ellipse
 
@@ -74,10 +74,6 @@ __all__ = [
     "render_part",
     "mm_per_px_at_nadir",
 ]
-
-_STEP_PX = 0.25
-_SAGITTA_PX = 1e-4
-
 
 @dataclass(frozen=True)
 class SurfaceGreys:
@@ -116,7 +112,7 @@ def _sample_contour_3d(contour: Contour, nadir: np.ndarray, T: float, step_mm: f
 
 
 def _safe_line_step(camera: CameraModel, plane: PlanePose, part: Part, heights: Sequence[float], gsd: float,
-                    tol_px: float = _SAGITTA_PX) -> float:
+                    tol_px: float = OUTLINE_SAGITTA_PX) -> float:
     """The longest sampling step for the part's straight edges whose chords stay within
     ``tol_px`` of the (distortion-curved) image of the line, found by halving from 8 px."""
     lines = [p for _, _, c in part.contours() for p in c.primitives if isinstance(p, Line)]
@@ -314,7 +310,7 @@ def part_layers(
     if T >= H:
         raise ValueError(f"part thickness {T} mm reaches the camera (height {H:.1f} mm)")
     gsd = mm_per_px_at_nadir(camera, plane)
-    step, sag = _STEP_PX * gsd, _SAGITTA_PX * gsd
+    step, sag = OUTLINE_STEP_PX * gsd, OUTLINE_SAGITTA_PX * gsd
     nadir = plane.nadir_plane_xy()
     line_step = _safe_line_step(camera, plane, part, (0.0, T) if T > 0 else (0.0,), gsd)
     dark_polys, top_polys = [], []

@@ -37,7 +37,7 @@ import numpy as np
 from sheetgauge.core.camera import CameraModel, PlanePose, project_plane_points
 from sheetgauge.core.targets.codes import code_bits, valid_codes
 
-from .raster import blurred_coverage, polygon_coverage, shoelace_area
+from .raster import OUTLINE_SAGITTA_PX, OUTLINE_STEP_PX, blurred_coverage, polygon_coverage, shoelace_area
 from .sensor import Backlight, Sensor, expose, gaussian_blur
 from .truth import Record, fit_ellipse
 
@@ -51,10 +51,6 @@ __all__ = [
     "target_pose",
     "render_target",
 ]
-
-_STEP_PX = 0.25
-_SAGITTA_PX = 1e-4
-
 
 @dataclass(frozen=True)
 class CircleGridTarget:
@@ -295,7 +291,7 @@ def render_target(
     pattern = pose.raised(target.plate_thickness_mm) if target.plate_thickness_mm else pose
     depth = float(np.linalg.norm(pattern.to_camera(np.array([target.center_of_pattern_mm]), 0.0)[0]))
     gsd = depth / max(camera.fx, camera.fy)
-    step, sag = _STEP_PX * gsd, _SAGITTA_PX * gsd
+    step, sag = OUTLINE_STEP_PX * gsd, OUTLINE_SAGITTA_PX * gsd
     proj = lambda xy: project_plane_points(camera, pattern, xy, 0.0)  # noqa: E731
     centers = target.centers_mm()
     W, H = camera.image_size
