@@ -85,3 +85,12 @@ def test_unaligned_measurement_is_incomplete():
     assert v.state == "incomplete" and "aligned" in v.reasons[0]
     assert v.to_dict() == {"verdict": "incomplete", "verdict_reasons": list(v.reasons),
                            "decision_rule": {"rule": "guard_banded", "k": 2.0}}
+
+
+def test_a_failed_dimension_is_named_with_its_value_to_the_micrometre_and_its_unit():
+    """A hole 0.001 mm under 12 read "= 12" once: the reason must show how far out it is."""
+    dims = [Dimension("H1.diameter", 11.9990, "diameter", ("C1",), 11.75, -0.1, 0.1, uncertainty=0.0005),
+            Dimension("A1", 90.0421, "angle", ("E1", "E2"), 90.0, -0.01, 0.01, uncertainty=0.001, extra={"unit": "deg"})]
+    v = decide_verdict(dims, GB)
+    assert v.state == "fail"
+    assert v.reasons == ("2 dimension(s) out of tolerance: H1.diameter = 11.9990 mm, A1 = 90.042 deg",)

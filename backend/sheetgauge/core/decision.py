@@ -117,7 +117,14 @@ class Verdict:
 
 
 def _fmt(d) -> str:
-    return f"{d.name} = {d.value:.4g}" if d.value is not None else d.name
+    """``name = value unit``, with the digits a 0.001-unit tolerance needs (``11.9990 mm``,
+    ``89.980 deg``): a rounded ``12`` would hide how far out the part is."""
+    if d.value is None:
+        return d.name
+    extra = getattr(d, "extra", None)
+    unit = extra.get("unit", "mm") if isinstance(extra, dict) else "mm"
+    digits = 3 if unit == "deg" else 4
+    return f"{d.name} = {d.value:.{digits}f} {unit}"
 
 
 def decide_verdict(dimensions, rule: DecisionRule, *, thickness_known: bool = True, aligned: bool = True,

@@ -32,7 +32,9 @@ export function verdictBlock(rec, { compact = false } = {}) {
   const reasonList = reasons.length && !compact ? h('ul.v-reasons', { 'data-testid': 'verdict-reasons' }, reasons.map((r) => h('li', r))) : null;
   const known = { pass: 'v-pass', fail: 'v-fail', indeterminate: 'v-indeterminate', incomplete: 'v-incomplete' };
   if (known[v]) {
-    const text = sub.join(' · ') || (v === 'pass' ? t('verdict.allIn', { n: dims.length }) : reasons.join(' · '));
+    // the reasons are listed below; the line under the headline repeats them only in the
+    // compact block, which has no list
+    const text = sub.join(' · ') || (v === 'pass' ? t('verdict.allIn', { n: dims.length }) : (reasonList ? '' : reasons.join(' · ')));
     return h(`div.verdict.${known[v]}`, { 'data-testid': 'verdict', 'data-verdict': v },
       h('div.v-big', t(`verdict.${v}`)), h('div.v-text', h('div.v-sub', text), reasonList));
   }
