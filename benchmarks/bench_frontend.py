@@ -34,6 +34,17 @@ ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-f
         "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 
 
+
+def _wait_js(page, expression: str, timeout_s: float) -> None:
+    """Poll ``expression`` in the page every 5 ms until it is truthy. Not
+    ``page.wait_for_function``: its string predicate is an eval, which the app's
+    Content-Security-Policy forbids."""
+    deadline = time.perf_counter() + timeout_s
+    while not page.evaluate(expression):
+        if time.perf_counter() > deadline:
+            raise TimeoutError(f"not true within {timeout_s:g} s: {expression}")
+        page.wait_for_timeout(5)
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -108,6 +119,7 @@ def main() -> None:
                                                        headless=True, viewport={"width": 1600, "height": 1000})
             page = ctx.new_page()
             page.goto(url + "/")
+            page.click("[data-testid=use-key]")  # the sign-in page opens on the person form
             page.fill("[data-testid=api-key]", KEY)
             page.click("[data-testid=sign-in]")
             page.wait_for_selector("[data-testid=me]")
@@ -117,7 +129,7 @@ def main() -> None:
                 page.wait_for_selector("[data-testid=history-row]")
                 t0 = time.perf_counter()
                 page.goto(f"{url}/#/measure/{mid}")
-                page.wait_for_function("window.sgViewer && sgViewer.imageSize && sgViewer.drawStats && sgViewer.drawStats.count > 0", timeout=60000)
+                _wait_js(page, "window.sgViewer && sgViewer.imageSize && sgViewer.drawStats && sgViewer.drawStats.count > 0", 60.0)
                 opens.append(1000 * (time.perf_counter() - t0))
             page.wait_for_timeout(800)
             box = page.locator("[data-testid=viewer]").bounding_box()
