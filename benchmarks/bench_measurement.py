@@ -65,6 +65,7 @@ from sheetgauge.sim.geometry import demo_part, perforated_plate, slotted_part  #
 QUICK = "--quick" in sys.argv
 THICK = (3.0, 10.0) if QUICK else (1.0, 3.0, 5.0, 10.0)
 PLACEMENTS = [((0.0, 0.0), 0.0), ((6.0, -4.0), 0.8), ((-8.0, 5.0), -1.1)]
+ALL_PLACEMENTS = tuple(PLACEMENTS)
 GRID_PLACEMENTS = PLACEMENTS[:1]  # one per cell (24 cells; the table below has more placements)
 PLACEMENTS = PLACEMENTS[:1] if QUICK else PLACEMENTS[:2]
 NAMES = ("L1", "L2", "L3", "L4", "L5")
@@ -418,6 +419,43 @@ def _arg(name: str):
     return sys.argv[sys.argv.index(name) + 1] if name in sys.argv[:-1] else None
 
 
+def paper_tables(st, placements):
+    """[Geng2016]'s Tables 1 and 3 layout on the default lighting (true camera): per T, the
+    worst |error| of L1-L5 over ``placements``, the distance-mean baseline beside the
+    product's per-point upper edge, the 5 mm part before/after the thickness correction
+    (for Table 2) and the first placement's images (for the threshold sweep)."""
+    rows_main, rows_cmp = [], []
+    t2 = None
+    images = {}
+    for T in THICK:
+        part = paper_part(T)
+        prog = PartProgram.from_dict(program_from_sim(part, tol=(-0.05, 0.05)))
+        errs_t, errs_d, errs_dm = [], [], []
+        for k, (off, rot) in enumerate(placements):
+            img, truth = st.render_part(part, offset_mm=off, rotation_deg=rot, seed=10 * k + int(T))
+            if k == 0:
+                images[T] = (img, truth)
+            nominal = truth.dimensions
+            dt, _ = measure(img, truth.camera(), truth.plane(), T, prog)
+            where = f"(T={T:g}, placement {k})"
+            errs_t.append([err(dt, nominal, n, where) for n in NAMES])
+            errs_d.append([err(dt, nominal, n, where) for n in ("dA", "dC", "dF", "dO")])
+            ddm, _ = measure(img, truth.camera(), truth.plane(), T, prog, edge_model=distance_mean_edges)
+            errs_dm.append([(ddm[n].value - nominal[n]) if ddm[n].value is not None else np.nan for n in NAMES + ("dA", "dC", "dF", "dO")])
+            if T == 5.0 and k == 0:
+                before, _ = measure(img, truth.camera(), truth.plane(), T, prog, thickness_correction=False)
+                t2 = (nominal, before, dt)
+        et, ed, edm = np.abs(np.array(errs_t)), np.abs(np.array(errs_d)), np.abs(np.array(errs_dm))
+        paper = PAPER_T1.get(T)
+        for j, n in enumerate(NAMES):
+            rows_main.append([f"{T:g}", n, f"{nominal[n]:.3f}", f"{np.nanmax(et[:, j]):.4f}",
+                              f"{paper[j]:.3f}" if paper else (f"{PAPER_T3_L5[T]:.3f}" if n == "L5" else "–")])
+        rows_cmp.append([f"{T:g}", f"{np.nanmax(et):.4f}", f"{np.nanmax(ed):.4f}", f"{np.nanmax(edm[:, :5]):.4f}",
+                         f"{np.nanmax(edm[:, 5:]):.4f}"])
+
+    return rows_main, rows_cmp, t2, images
+
+
 def main() -> None:
     t_start = time.time()
     if "--grid-only" in sys.argv:
@@ -428,6 +466,14 @@ def main() -> None:
         rows, worst = run_grid(SimStation.default(), None, None, None)
         print(md_table(["T mm", "wall", "backlight", "L cal", "diam cal", "ctr cal", "L true", "diam true", "ctr true",
                         "goal", "met"], rows))
+        return
+    if "--paper-only" in sys.argv:
+        # ``--paper-only``: the Tables 1/3 rows and the distance-mean comparison alone, over
+        # the three placements, printed, nothing written (the same renders and seeds as the
+        # full run: what a before/after comparison of the measurement reads)
+        rows_main, rows_cmp, _, _ = paper_tables(SimStation.default(), ALL_PLACEMENTS)
+        print(md_table(["T mm", "length", "nominal", "error", "paper error"], rows_main))
+        print(md_table(["T mm", "per_point L1–L5", "per_point diameters", "distance_mean L1–L5", "distance_mean diameters"], rows_cmp))
         return
     if "--speed-only" in sys.argv:
         speed_only()
@@ -464,34 +510,7 @@ def main() -> None:
     extra_rows = run_extras(st, cam_c, plane_c, unc)
 
     # [Geng2016] Table 1 / 3 layout on the default lighting, and the distance-mean baseline
-    rows_main, rows_cmp = [], []
-    t2 = None
-    images = {}
-    for T in THICK:
-        part = paper_part(T)
-        prog = PartProgram.from_dict(program_from_sim(part, tol=(-0.05, 0.05)))
-        errs_t, errs_d, errs_dm = [], [], []
-        for k, (off, rot) in enumerate(PLACEMENTS):
-            img, truth = st.render_part(part, offset_mm=off, rotation_deg=rot, seed=10 * k + int(T))
-            if k == 0:
-                images[T] = (img, truth)
-            nominal = truth.dimensions
-            dt, _ = measure(img, truth.camera(), truth.plane(), T, prog)
-            where = f"(T={T:g}, placement {k})"
-            errs_t.append([err(dt, nominal, n, where) for n in NAMES])
-            errs_d.append([err(dt, nominal, n, where) for n in ("dA", "dC", "dF", "dO")])
-            ddm, _ = measure(img, truth.camera(), truth.plane(), T, prog, edge_model=distance_mean_edges)
-            errs_dm.append([(ddm[n].value - nominal[n]) if ddm[n].value is not None else np.nan for n in NAMES + ("dA", "dC", "dF", "dO")])
-            if T == 5.0 and k == 0:
-                before, _ = measure(img, truth.camera(), truth.plane(), T, prog, thickness_correction=False)
-                t2 = (nominal, before, dt)
-        et, ed, edm = np.abs(np.array(errs_t)), np.abs(np.array(errs_d)), np.abs(np.array(errs_dm))
-        paper = PAPER_T1.get(T)
-        for j, n in enumerate(NAMES):
-            rows_main.append([f"{T:g}", n, f"{nominal[n]:.3f}", f"{np.nanmax(et[:, j]):.4f}",
-                              f"{paper[j]:.3f}" if paper else (f"{PAPER_T3_L5[T]:.3f}" if n == "L5" else "–")])
-        rows_cmp.append([f"{T:g}", f"{np.nanmax(et):.4f}", f"{np.nanmax(ed):.4f}", f"{np.nanmax(edm[:, :5]):.4f}",
-                         f"{np.nanmax(edm[:, 5:]):.4f}"])
+    rows_main, rows_cmp, t2, images = paper_tables(st, PLACEMENTS)
 
     rows_t2 = []
     if t2 is not None:
