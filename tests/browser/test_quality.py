@@ -102,4 +102,9 @@ def test_spc_charts_and_a_gauge_rr_study(page, server, shots):
     assert page.inner_text("[data-testid=study-ndc]") == str(AIAG_NDC)
     assert page.inner_text("[data-testid=study-grr]") == f"{st['result']['pct_tv']['grr']:.1f} %"
     assert page.locator("[data-testid=study-anova] tbody tr").count() == len(st["result"]["anova"])
+    # the entry form offers the next trial of the part and appraiser it names (3 were made)
+    assert page.input_value("[data-testid=entry-trial]") == "4"
+    page.fill("[data-testid=entry-part]", "11")
+    assert page.input_value("[data-testid=entry-trial]") == "1"
+    page.fill("[data-testid=entry-part]", "1")
     shots(page, "qa-gauge-study")

@@ -212,7 +212,15 @@ async function renderStudyDetail(root, id) {
   const mid = h('input', { placeholder: t('study.midPh'), required: true, 'data-testid': 'entry-measurement' });
   const part = h('input', { value: '1', size: 4, 'data-testid': 'entry-part' });
   const appr = h('input', { value: 'A', size: 8, 'data-testid': 'entry-appraiser' });
-  const trial = h('input', { type: 'number', min: 1, value: String(st.entries.length + 1), 'data-testid': 'entry-trial' });
+  const trial = h('input', { type: 'number', min: 1, 'data-testid': 'entry-trial' });
+  // the next trial of this part and appraiser (not the study's entry count)
+  const nextTrial = () => {
+    const same = st.entries.filter((e) => e.part_label === part.value.trim() && e.appraiser === appr.value.trim());
+    trial.value = String(same.reduce((m, e) => Math.max(m, Number(e.trial) || 0), 0) + 1);
+  };
+  nextTrial();
+  part.addEventListener('input', nextTrial);
+  appr.addEventListener('input', nextTrial);
   const add = h('button.primary', { type: 'submit', 'data-testid': 'entry-add' }, t('study.addEntry'));
   const form = h('form.card.filters', {
     onsubmit: async (e) => {
