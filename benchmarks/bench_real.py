@@ -14,9 +14,20 @@ distance (px) with the CMM's concentricity over all 35 washers (scale-free).  Ro
 per washer, ours (the inliers' filtered profile, 15 UPR, and the raw peak-to-valley,
 in um with the fitted scale) beside the CMM's.
 
-Naive baseline: Otsu threshold, ``cv2.findContours``, Kasa's algebraic circle on the
-largest dark region's outer contour and its largest hole; scale and bias fitted the
-same way.
+Naive baseline (the project notes' "threshold contour + algebraic circle"): a fixed
+threshold at grey 128 (the middle of the 8-bit range), ``cv2.findContours``, Kasa's
+algebraic circle on the largest dark region's outer contour and its largest hole; scale
+and bias fitted the same way.  The same with Otsu's threshold is shown beside it: on
+these images Otsu picks grey 134, where a dust speck joins one washer's hole contour.
+"pooled" RMS is over the inner and outer errors together (40 values): the figure the
+notes' 7.4 um and the goal of 4 um are.
+
+Diagnosis (why the holes miss): the edge read at 25 / 50 / 75 % of each edge's own
+profile; the hole circle fitted four ways (the pipeline's robust fit, a least-squares
+circle through every valid point, the same without the points of dust specks, the naive
+one); which CMM figure (least-squares, min, max diameter) the image predicts best; the
+share of the inner error held by the three worst washers; the CMM concentricity's
+definition checked against the data set's own normalised column.
 
 Timing: the ``features`` stage of ``measure_part`` (its own ``timings_ms``), median over
 the washers, and its ratio to a bare ``cv2.Canny`` on the same image timed right after
@@ -50,6 +61,10 @@ SEGMENT_TOL_PX = 0.4
 # fixed thresholds (grey values, 8-bit) for the naive method: is the inner error the
 # grey level's?  (part ~15, backlight 255, clipped)
 LEVELS = (60, 133, 200)
+# the naive baseline's threshold: the middle of the 8-bit range (the notes' naive)
+NAIVE_LEVEL = 128
+# edge read at these fractions of each edge's own step (dark + f (bright - dark))
+EDGE_FRACTIONS = (0.25, 0.5, 0.75)
 
 
 def _cmm() -> dict[int, dict[str, float]]:
@@ -57,9 +72,9 @@ def _cmm() -> dict[int, dict[str, float]]:
         return {int(r["id"]): {k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)}
 
 
-def _naive(g: np.ndarray, level: float | None = None):
-    """(outer d, inner d, centre distance) in px: Otsu (or a threshold ``level``) +
-    findContours + Kasa."""
+def _naive(g: np.ndarray, level: float | None = NAIVE_LEVEL):
+    """(outer d, inner d, centre distance) in px: a threshold at ``level`` (None: Otsu's)
+    + findContours + Kasa."""
     from sheetgauge.core.fitting import fit_circle_algebraic
 
     if level is None:
@@ -168,6 +183,39 @@ def _contour_sigma(g: np.ndarray, r, c) -> float:
     return float(np.median(fit_edge_profiles(g, P, m, t, None, kappa_m=k).sigma))
 
 
+def _crossing(prof: np.ndarray, frac: float) -> float:
+    """Where (px along ``PROFILE_S``, + into the material) an edge profile, bright
+    outside and dark in the material, crosses ``dark + frac (bright - dark)``."""
+    dark, bright = float(prof[-1]), float(prof[0])
+    lv = dark + frac * (bright - dark)
+    j = int(np.flatnonzero((prof[:-1] >= lv) & (prof[1:] < lv))[0])
+    return float(PROFILE_S[j] + (prof[j] - lv) / (prof[j] - prof[j + 1]) * (PROFILE_S[j + 1] - PROFILE_S[j]))
+
+
+def _ls_variants(r, c) -> dict[str, tuple[np.ndarray, float]]:
+    """A measured circle refitted by plain least squares (no rejection): through every
+    valid edge point, and through all of them but the points of the dust specks the
+    pipeline's defect records name (burrs and nicks are the part's material and stay,
+    as in an ISO 12181 least-squares association).  {name: (centre, diameter)} in px."""
+    from sheetgauge.core.features import segment_contour
+    from sheetgauge.core.fitting import fit_circle
+
+    mc = next(m for m in r.contours if m.id == c["contour_id"])
+    f = segment_contour(mc.xy, tol=SEGMENT_TOL_PX, valid=mc.valid, closed=True, circle_tol=2 * SEGMENT_TOL_PX,
+                        hole=mc.kind == "hole")
+    keep = mc.valid.copy()
+    n = len(keep)
+    for d in f.defects:
+        if d.kind == "speck":
+            a, b = d.index
+            keep[(np.arange(a, b + 1 if b >= a else b + 1 + n)) % n] = False
+    out = {}
+    for name, m in (("ls_all", mc.valid), ("ls_no_specks", keep)):
+        fit = fit_circle(mc.xy, keep=m, max_rounds=0)
+        out[name] = (np.asarray(fit.center), 2 * float(fit.radius))
+    return out
+
+
 def _plate_timing(runs: int) -> str:
     """The features stage on the simulator's perforated plate (400 holes of 10 mm, 8 MP,
     mm mode, T = 2 mm): the cost per hole, against a bare cv2.Canny on the image; and the
@@ -228,6 +276,121 @@ def _errors(do, di, Do, Di, s, b, test):
             "all_worst": float(np.abs(np.r_[eo, ei]).max()), "eo": eo, "ei": ei}
 
 
+def _evaluate(R: list[dict], cmm, inner_col: str = "inner_d_mm") -> dict:
+    """Scale and bias fitted on the training ids, errors on the test ids, and the
+    concentricity correlations, for rows {id, do, di, conc} (px)."""
+    idv = np.array([x["id"] for x in R])
+    do = np.array([x["do"] for x in R])
+    di = np.array([x["di"] for x in R])
+    cc = np.array([x["conc"] for x in R])
+    Do = np.array([cmm[k]["outer_d_mm"] for k in idv])
+    Di = np.array([cmm[k][inner_col] for k in idv])
+    C = np.array([cmm[k]["concentricity_mm"] for k in idv])
+    train = (idv >= TRAIN.start) & (idv < TRAIN.stop)
+    test = (idv >= TEST.start) & (idv < TEST.stop)
+    s, b = _fit_scale_bias(do, di, Do, Di, train)
+    e = _errors(do, di, Do, Di, s, b, test)
+    e.update(s=s, b=b, corr=float(np.corrcoef(cc, C)[0, 1]), corr_test=float(np.corrcoef(cc[test], C[test])[0, 1]),
+             ids=idv, test=test, n_test=int(test.sum()),
+             ei_all=(s * (di - 2 * b) - Di) * 1e3, eo_all=(s * (do + 2 * b) - Do) * 1e3, cc=cc, C=C)
+    return e
+
+
+def _diagnosis(rows, naive, otsu, otsu_lv, res, cmm) -> list[str]:
+    """Why the holes miss: the lines of the benchmark's diagnosis (see the module
+    docstring), each computed from this run."""
+    out = []
+    ours = res["ours"]
+    out.append(f"Goal (issue 10): pooled RMS <= 4 um and concentricity r >= 0.97; ours: {ours['all_rms']:.2f} um and "
+               f"{ours['corr']:.3f} -- {'met' if ours['all_rms'] <= 4 and ours['corr'] >= 0.97 else 'not met'}.")
+    # the two naive thresholds: where do they differ?
+    dd = np.array([[a["di"] - b["di"], a["conc"] - b["conc"]] for a, b in zip(otsu, naive)])
+    k = int(np.argmax(np.abs(dd).max(axis=1)))
+    rest = np.delete(np.abs(dd), k, axis=0).max(axis=0)
+    out.append(f"The two naive thresholds (grey {NAIVE_LEVEL} and Otsu's) differ by hole diameter "
+               f"{dd[k, 0]:+.2f} px and centre distance {dd[k, 1]:+.2f} px on washer {naive[k]['id']} (a dust speck "
+               f"joins the hole's contour at Otsu's grey {otsu_lv[k]:.0f}), by at most {rest[0]:.2f} / {rest[1]:.2f} px "
+               f"on the other washers (the level's own shift of the edge, absorbed by the bias).")
+    co = np.array([x["co"] for x in rows])
+    out.append(f"Every washer lies on the same spot of the field (outer centres within {np.ptp(co[:, 0]):.1f} x "
+               f"{np.ptp(co[:, 1]):.1f} px): a scale or distortion varying over the field is the same for all and "
+               "is absorbed by the fitted scale and bias.")
+    # the edge read at fixed fractions of each edge's own profile
+    txt, tab = [], []
+    for f in EDGE_FRACTIONS:
+        xo = np.array([_crossing(x["prof_o"], f) for x in rows])
+        xi = np.array([_crossing(x["prof_i"], f) for x in rows])
+        R = [dict(id=x["id"], do=x["do"] - 2 * a, di=x["di"] + 2 * b, conc=x["conc"]) for x, a, b in zip(rows, xo, xi)]
+        e = _evaluate(R, cmm)
+        sc = ours["s"] * 1e3
+        tab.append(f"{f:.0%}: the edge {np.median(xo):+.2f} / {np.median(xi):+.2f} px from ours (outer / hole, median), "
+                   f"washer-to-washer SD {2 * xo.std() * sc:.2f} / {2 * xi.std() * sc:.2f} um in diameter; inner RMS "
+                   f"{e['inner_rms']:.2f} um, pooled {e['all_rms']:.2f} um")
+    out.append("The edge taken at a fraction of each edge's own step (its median profile across the contour, "
+               "dark + f (bright - dark)): " + "; ".join(tab) + ". The profile's shape (its 25 % and 75 % points "
+               "against ours) varies from washer to washer by under a um in diameter: no level read on it moves one "
+               "washer's hole against another's by the errors above.")
+    # the hole circle fitted four ways
+    fits = {"ours (robust fit, defects out)": rows,
+            "least squares, every valid point": [dict(id=x["id"], do=x["ls_o"]["ls_all"][1], di=x["ls_i"]["ls_all"][1],
+                                                     conc=float(np.hypot(*(x["ls_o"]["ls_all"][0] - x["ls_i"]["ls_all"][0]))))
+                                                for x in rows],
+            "least squares, dust specks out (burrs, nicks kept)": [
+                dict(id=x["id"], do=x["ls_o"]["ls_no_specks"][1], di=x["ls_i"]["ls_no_specks"][1],
+                     conc=float(np.hypot(*(x["ls_o"]["ls_no_specks"][0] - x["ls_i"]["ls_no_specks"][0])))) for x in rows],
+            f"naive (grey {NAIVE_LEVEL})": naive}
+    ft = []
+    ev = {name: _evaluate(R, cmm) for name, R in fits.items()}
+    for name, e in ev.items():
+        d = e["ei_all"] - ours["ei_all"]
+        far = [f"{i}: {v:+.1f}" for i, v in zip(e["ids"], d) if abs(v) > 2]
+        ft.append([name, f"{e['inner_rms']:.2f}", f"{e['all_rms']:.2f}", f"{e['corr']:.3f}", f"{np.sqrt(np.mean(d**2)):.2f}",
+                   ", ".join(far) or "-"])
+    out.append("")
+    out.append("The circles fitted four ways (same scale-and-bias protocol each):")
+    out.append("")
+    out.append(md_table(["fit", "inner RMS um", "pooled RMS um", "concentricity r", "inner vs ours, RMS um (35)",
+                         "washers > 2 um from ours (um)"], ft))
+    out.append("")
+    # how concentrated the inner error is
+    ei = ours["ei"]
+    tid = ours["ids"][ours["test"]]
+    top = np.argsort(-np.abs(ei))[:3]
+    keep = np.setdiff1d(np.arange(len(ei)), top)
+    eo_t = ours["eo"]
+    out.append(f"The three largest test inner errors (washers {', '.join(str(tid[j]) for j in top)}: "
+               f"{', '.join(f'{ei[j]:+.1f}' for j in top)} um) hold {np.sum(ei[top] ** 2) / np.sum(ei ** 2):.0%} of the "
+               f"inner squared error; without them (a diagnosis, not a result: they are chosen by their CMM error) "
+               f"inner RMS {np.sqrt(np.mean(ei[keep] ** 2)):.2f} um, pooled {np.sqrt(np.mean(np.r_[ei[keep], eo_t[keep]] ** 2)):.2f} um. "
+               "Their defects and roundness are in the table below.")
+    # which CMM figure of the hole the image predicts
+    cols = {"least squares": "inner_d_mm", "min": "inner_d_min_mm", "max": "inner_d_max_mm"}
+    ct = [f"{k} {_evaluate(rows, cmm, c)['inner_rms']:.2f} um" for k, c in cols.items()]
+    ids = ours["ids"]
+    ea = ours["ei_all"]
+    corr = {k: np.corrcoef(ea, [cmm[i][c] for i in ids])[0, 1] for k, c in
+            (("roundness", "inner_roundness_mm"),)}
+    spread = np.array([cmm[i]["inner_d_max_mm"] - cmm[i]["inner_d_min_mm"] for i in ids])
+    out.append(f"Which CMM hole diameter the image predicts (inner test RMS with the CMM's least-squares / min / max "
+               f"diameter as the target): {'; '.join(ct)}. The inner error against the CMM's inner roundness: r "
+               f"{corr['roundness']:+.2f}; against its max - min spread: r {np.corrcoef(ea, spread)[0, 1]:+.2f}.")
+    # concentricity: the CMM's definition and the residual
+    C = ours["C"]
+    Di = np.array([cmm[i]["inner_d_mm"] for i in ids])
+    pct = np.array([cmm[i]["normalized_concentricity_pct"] for i in ids])
+    dev = float(np.max(np.abs(pct - 100 * C / (2 * Di)) / pct))
+    dist = ours["s"] * ours["cc"]
+    p = np.polyfit(2 * dist, C, 1)
+    resid = (C - np.polyval(p, 2 * dist)) * 1e3
+    out.append(f"Concentricity: the data set's normalised column equals concentricity / (2 x inner diameter) to "
+               f"{dev:.1e} (relative), so the CMM's concentricity is a zone diameter, twice the centre distance "
+               f"(the normalised figure is the distance over the diameter). Against twice our centre distance: slope "
+               f"{p[0]:.2f}, intercept {p[1] * 1e3:+.1f} um, residual SD {resid.std():.1f} um over {len(C)} washers "
+               f"(largest {', '.join(f'{i}: {v:+.1f}' for i, v in sorted(zip(ids, resid), key=lambda t: -abs(t[1]))[:3])} um); "
+               f"the four fits above give r {min(e['corr'] for e in ev.values()):.3f}-{max(e['corr'] for e in ev.values()):.3f}.")
+    return out
+
+
 def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=1, help="measure each image this many times (timing)")
@@ -240,7 +403,7 @@ def main(argv: list[str]) -> int:
         return 0
     cmm = _cmm()
     ids = [i for i in sorted(cmm) if (DATA / "images" / f"{i:04d}.png").is_file()]
-    rows, nrows, feat_ms, canny_ms, ratios, levels, cpu = [], [], [], [], [], [], []
+    rows, nrows, orows, otsu_lv, feat_ms, canny_ms, ratios, levels, cpu = [], [], [], [], [], [], [], [], []
     both = 0
     missing = []
     for i in ids:
@@ -253,6 +416,8 @@ def main(argv: list[str]) -> int:
             canny_ms.append(cm)
             ratios.append(fm / cm)
         nrows.append((i, *_naive(g)))
+        orows.append((i, *_naive(g, None)))
+        otsu_lv.append(cv2.threshold(g, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)[0])
         if not (outer and hole):
             missing.append(i)
             continue
@@ -262,13 +427,14 @@ def main(argv: list[str]) -> int:
         conc = float(np.hypot(*(np.subtract(o["center"], h["center"]))))
         levels.append((i, *[_naive(g, lv) for lv in LEVELS]))
         rows.append({
-            "id": i, "do": o["diameter"], "di": h["diameter"], "conc": conc,
+            "id": i, "do": o["diameter"], "di": h["diameter"], "conc": conc, "co": np.asarray(o["center"]),
             "rnd_o": ro["roundness_filtered"], "rnd_i": rh["roundness_filtered"],
             "raw_o": ro["roundness"], "raw_i": rh["roundness"],
             "def_o": ro["defects"], "def_i": rh["defects"],
             "two_o": _two_point(r, o), "two_i": _two_point(r, h),
             "prof_o": _edge_profile(g, r, o), "prof_i": _edge_profile(g, r, h),
             "sig_o": _contour_sigma(g, r, o), "sig_i": _contour_sigma(g, r, h),
+            "ls_o": _ls_variants(r, o), "ls_i": _ls_variants(r, h),
         })
     n = len(ids)
     out = [f"Data: {n} washers (ids {ids[0]}-{ids[-1]}); fit on ids {TRAIN.start}-{TRAIN.stop - 1}, "
@@ -276,24 +442,12 @@ def main(argv: list[str]) -> int:
     out.append(f"Both circles found by `measure_part` (pixel mode): **{both}/{n}**"
                + (f" (missing: {', '.join(map(str, missing))})" if missing else "") + ".")
     out.append("")
-    res = {}
-    for name, R in (("ours", rows), ("naive", [dict(id=a, do=b, di=c, conc=d) for a, b, c, d in nrows])):
-        idv = np.array([x["id"] for x in R])
-        do = np.array([x["do"] for x in R])
-        di = np.array([x["di"] for x in R])
-        cc = np.array([x["conc"] for x in R])
-        Do = np.array([cmm[k]["outer_d_mm"] for k in idv])
-        Di = np.array([cmm[k]["inner_d_mm"] for k in idv])
-        C = np.array([cmm[k]["concentricity_mm"] for k in idv])
-        train = (idv >= TRAIN.start) & (idv < TRAIN.stop)
-        test = (idv >= TEST.start) & (idv < TEST.stop)
-        s, b = _fit_scale_bias(do, di, Do, Di, train)
-        e = _errors(do, di, Do, Di, s, b, test)
-        e.update(s=s, b=b, corr=float(np.corrcoef(cc, C)[0, 1]), corr_test=float(np.corrcoef(cc[test], C[test])[0, 1]),
-                 slope=float(np.polyfit(C, s * cc, 1)[0]), ids=idv, test=test, n_test=int(test.sum()))
-        res[name] = e
+    naive = [dict(id=a, do=b, di=c, conc=d) for a, b, c, d in nrows]
+    otsu = [dict(id=a, do=b, di=c, conc=d) for a, b, c, d in orows]
+    res = {"ours": _evaluate(rows, cmm), f"naive (grey {NAIVE_LEVEL})": _evaluate(naive, cmm),
+           "naive (Otsu, grey " + "-".join(sorted({f"{v:.0f}" for v in otsu_lv})) + ")": _evaluate(otsu, cmm)}
     hdr = ["method", "scale um/px", "edge bias px", "outer RMS um", "outer worst um", "inner RMS um",
-           "inner worst um", "all RMS um", "all worst um", "concentricity r (35)", "r (test)"]
+           "inner worst um", "pooled RMS um", "pooled worst um", "concentricity r (35)", "r (test)"]
     tab = []
     for name, e in res.items():
         tab.append([name if name != "ours" else "**ours**", f"{e['s'] * 1e3:.4f}", f"{e['b']:+.3f}",
@@ -301,9 +455,11 @@ def main(argv: list[str]) -> int:
                     f"{e['all_rms']:.2f}", f"{e['all_worst']:.1f}", f"{e['corr']:.3f}", f"{e['corr_test']:.3f}"])
     out.append(md_table(hdr, tab))
     out.append("")
+    out.extend(_diagnosis(rows, naive, otsu, otsu_lv, res, cmm))
+    out.append("")
     # are the inner errors the fit's or the part's?  (the two methods disagree far less
     # than either disagrees with the CMM when the difference is in the part/reference)
-    eo, en = res["ours"], res["naive"]
+    eo, en = res["ours"], res[f"naive (grey {NAIVE_LEVEL})"]
     common = np.intersect1d(eo["ids"][eo["test"]], en["ids"][en["test"]])
     if len(common):
         a = eo["ei"][np.isin(eo["ids"][eo["test"]], common)]
@@ -326,8 +482,17 @@ def main(argv: list[str]) -> int:
             s_, b_ = _fit_scale_bias(do_, di_, Do_, Di_, tr)
             e_ = _errors(do_, di_, Do_, Di_, s_, b_, te)
             ours_ei = eo["ei"][np.isin(eo["ids"][eo["test"]], idl[te])]
+            # a washer whose hole the level's contour reads > 0.5 px off ours (beyond the
+            # level's common shift) has a dust speck joined to the contour at that level
+            ours_di = np.array([next(x["di"] for x in rows if x["id"] == k) for k in idl])
+            dv = di_ - ours_di
+            dusty = np.abs(dv - np.median(dv)) > 0.5
+            clean = ~dusty[te]
             lv_txt.append(f"{lv}: inner RMS {e_['inner_rms']:.2f} um, outer {e_['outer_rms']:.2f} um, inner errors' "
-                          f"correlation with ours {np.corrcoef(e_['ei'], ours_ei)[0, 1]:.3f}")
+                          f"correlation with ours {np.corrcoef(e_['ei'], ours_ei)[0, 1]:.3f}"
+                          + (f" ({np.corrcoef(e_['ei'][clean], ours_ei[clean])[0, 1]:.3f} without washer(s) "
+                             f"{', '.join(str(k) for k in idl[dusty])}, where a dust speck joins the hole's contour at "
+                             "this level)" if dusty.any() else ""))
         out.append("Naive threshold at fixed grey levels (scale and bias fitted for each): " + "; ".join(lv_txt)
                    + ". The inner error does not follow the grey level: it is not the edge's level.")
         # do our two-point diameter ranges and the CMM's [min, max] overlap at all?
@@ -367,8 +532,6 @@ def main(argv: list[str]) -> int:
                    f"holes, {np.median(so):.3f} px on outer edges) correlates with the diameter error over the {len(rows)} "
                    f"washers: {np.corrcoef(si, ei_all)[0, 1]:+.2f} on holes, {np.corrcoef(so, eo_all)[0, 1]:+.2f} on outer "
                    "edges (a broader edge reads the edge further into the material).")
-        out.append(f"Concentricity: ours = {eo['slope']:.2f} x the CMM's value (slope of a line fit; the CMM figure "
-                   "may be a zone diameter, i.e. twice the centre distance); the correlation does not depend on it.")
         out.append("")
     out.append(f"Timing (`measure_part` `timings_ms['features']`, {len(feat_ms)} runs): median **{statistics.median(feat_ms):.1f} ms**, "
                f"bare `cv2.Canny` on the same image {statistics.median(canny_ms):.1f} ms; features / Canny: median "
