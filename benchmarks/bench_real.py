@@ -352,6 +352,27 @@ def _diagnosis(rows, naive, otsu, otsu_lv, res, cmm) -> list[str]:
     out.append(md_table(["fit", "inner RMS um", "pooled RMS um", "concentricity r", "inner vs ours, RMS um (35)",
                          "washers > 2 um from ours (um)"], ft))
     out.append("")
+    # the blur as a proxy: one more constant fitted on the training ids
+    so, si = np.array([x["sig_o"] for x in rows]), np.array([x["sig_i"] for x in rows])
+    ids_ = np.array([x["id"] for x in rows])
+    do, di = np.array([x["do"] for x in rows]), np.array([x["di"] for x in rows])
+    Do = np.array([cmm[i]["outer_d_mm"] for i in ids_])
+    Di = np.array([cmm[i]["inner_d_mm"] for i in ids_])
+    tr, te = (ids_ >= TRAIN.start) & (ids_ < TRAIN.stop), (ids_ >= TEST.start) & (ids_ < TEST.stop)
+    m = float(np.median(np.r_[so, si]))
+    A = np.r_[np.c_[do, 2 * np.ones_like(do), -2 * (so - m)], np.c_[di, -2 * np.ones_like(di), 2 * (si - m)]]
+    (p_s, p_sb, p_sk), *_ = np.linalg.lstsq(A[np.r_[tr, tr]], np.r_[Do, Di][np.r_[tr, tr]], rcond=None)
+    e3 = (A @ np.array([p_s, p_sb, p_sk]) - np.r_[Do, Di]) * 1e3
+    eo3, ei3 = e3[: len(do)][te], e3[len(do):][te]
+    out.append(f"The blur as a proxy (the edge read k (sigma - median) further into the material, k fitted with the scale "
+               f"and bias on ids {TRAIN.start}-{TRAIN.stop - 1}; sigma fitted on each contour alone, SD "
+               f"{so.std():.3f} px on outer edges, {si.std():.3f} px on holes): k = {-p_sk / p_s:+.1f} px per px, inner "
+               f"RMS {np.sqrt(np.mean(ei3 ** 2)):.2f} um, outer {np.sqrt(np.mean(eo3 ** 2)):.2f} um, pooled "
+               f"{np.sqrt(np.mean(np.r_[ei3, eo3] ** 2)):.2f} um. A blur change of {si.std():.3f} px moves a blurred "
+               f"step's 25 % and 75 % points by {0.674 * si.std():.3f} px and its 50 % point not at all, so a lever of "
+               f"{abs(p_sk / p_s):.0f} px per px is not the blur moving our edge: the blur varies with the part (perhaps "
+               "with how far from focus the section that forms the silhouette lies), and using it takes a constant "
+               "fitted to the CMM.")
     # how concentrated the inner error is
     ei = ours["ei"]
     tid = ours["ids"][ours["test"]]
@@ -387,7 +408,9 @@ def _diagnosis(rows, naive, otsu, otsu_lv, res, cmm) -> list[str]:
                f"(the normalised figure is the distance over the diameter). Against twice our centre distance: slope "
                f"{p[0]:.2f}, intercept {p[1] * 1e3:+.1f} um, residual SD {resid.std():.1f} um over {len(C)} washers "
                f"(largest {', '.join(f'{i}: {v:+.1f}' for i, v in sorted(zip(ids, resid), key=lambda t: -abs(t[1]))[:3])} um); "
-               f"the four fits above give r {min(e['corr'] for e in ev.values()):.3f}-{max(e['corr'] for e in ev.values()):.3f}.")
+               f"the four fits above give r {min(e['corr'] for e in ev.values()):.3f}-{max(e['corr'] for e in ev.values()):.3f}; "
+               f"our centre distance's own standard error (the two centres' SE added) is "
+               f"{np.median([x['se'] for x in rows]) * ours['s'] * 1e3:.2f} um median.")
     return out
 
 
@@ -428,6 +451,7 @@ def main(argv: list[str]) -> int:
         levels.append((i, *[_naive(g, lv) for lv in LEVELS]))
         rows.append({
             "id": i, "do": o["diameter"], "di": h["diameter"], "conc": conc, "co": np.asarray(o["center"]),
+            "se": float(np.hypot(*o["center_se"])) + float(np.hypot(*h["center_se"])),
             "rnd_o": ro["roundness_filtered"], "rnd_i": rh["roundness_filtered"],
             "raw_o": ro["roundness"], "raw_i": rh["roundness"],
             "def_o": ro["defects"], "def_i": rh["defects"],
