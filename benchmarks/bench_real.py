@@ -14,13 +14,13 @@ distance (px) with the CMM's concentricity over all 35 washers (scale-free).  Ro
 per washer, ours (the inliers' filtered profile, 15 UPR, and the raw peak-to-valley,
 in um with the fitted scale) beside the CMM's.
 
-Naive baseline (the project notes' "threshold contour + algebraic circle"): a fixed
+Naive baseline (issue 10's "naive threshold + algebraic circle"): a fixed
 threshold at grey 128 (the middle of the 8-bit range), ``cv2.findContours``, Kasa's
 algebraic circle on the largest dark region's outer contour and its largest hole; scale
 and bias fitted the same way.  The same with Otsu's threshold is shown beside it: on
 these images Otsu picks grey 134, where a dust speck joins one washer's hole contour.
-"pooled" RMS is over the inner and outer errors together (40 values): the figure the
-notes' 7.4 um and the goal of 4 um are.
+"pooled" RMS is over the inner and outer errors together (40 values): the figure issue
+10's 7.4 um for the naive and its goal of 4 um are.
 
 Diagnosis (why the holes miss): the edge read at 25 / 50 / 75 % of each edge's own
 profile; the hole circle fitted four ways (the pipeline's robust fit, a least-squares
@@ -61,7 +61,7 @@ SEGMENT_TOL_PX = 0.4
 # fixed thresholds (grey values, 8-bit) for the naive method: is the inner error the
 # grey level's?  (part ~15, backlight 255, clipped)
 LEVELS = (60, 133, 200)
-# the naive baseline's threshold: the middle of the 8-bit range (the notes' naive)
+# the naive baseline's threshold: the middle of the 8-bit range (issue 10's naive figures)
 NAIVE_LEVEL = 128
 # edge read at these fractions of each edge's own step (dark + f (bright - dark))
 EDGE_FRACTIONS = (0.25, 0.5, 0.75)
