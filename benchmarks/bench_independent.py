@@ -9,7 +9,11 @@ Per cell: holes found (of 10), the worst hole-diameter error and the worst error
 hole-centre distances, against the renderer's exact geometry. Goal (issue "Real parts, real
 light"): <= 0.01 mm at T <= 5 and <= 0.03 mm at T = 10 in every cell.
 
-``--quick``: T = 3 only, flat backlight.
+Every cell is rendered with ``--seeds`` noise seeds (default 3; the first is T, as in
+the first version of this benchmark): the table gives the worst over the seeds and each
+seed's worst, because at T = 1 mm one seed's verdict can differ from the next one's.
+
+``--quick``: T = 3 only, flat backlight, one seed.
 """
 
 from __future__ import annotations
@@ -64,7 +68,9 @@ def score(result, holes):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--seeds", type=int, default=3, help="noise seeds per cell (T, T + 1000, ...)")
     args = ap.parse_args(argv)
+    nseeds = 1 if args.quick else max(1, args.seeds)
     st = SimStation.default()
     K, dist, size = st.camera.camera_matrix, st.camera.dist_coeffs, st.camera.image_size
     outline, holes = demo_plate()
@@ -72,27 +78,38 @@ def main(argv=None) -> int:
     backlights = {"flat": 1.0} if args.quick else {"flat": 1.0, "70 % corners": 0.7}
     rows, fails, render_s, measure_s = [], 0, [], []
     for T, (lname, (top, wall)), (bname, gain) in itertools.product(thicknesses, LIGHTINGS.items(), backlights.items()):
-        t0 = time.perf_counter()
-        img = render_plate(K, dist, st.plane.rvec, st.plane.tvec, size, outline=outline, holes=holes,
-                           thickness_mm=T, top=top, wall=wall, corner_gain=gain, ss=4, seed=T)
-        t1 = time.perf_counter()
-        res = measure_part(img, camera=st.camera, plane=st.plane, thickness_mm=float(T))
-        t2 = time.perf_counter()
-        render_s.append(t1 - t0)
-        measure_s.append(t2 - t1)
-        found, dmax, cmax, npairs = score(res, holes)
+        per_seed, warns = [], set()
+        for k in range(nseeds):
+            t0 = time.perf_counter()
+            img = render_plate(K, dist, st.plane.rvec, st.plane.tvec, size, outline=outline, holes=holes,
+                               thickness_mm=T, top=top, wall=wall, corner_gain=gain, seed=T + 1000 * k)
+            t1 = time.perf_counter()
+            res = measure_part(img, camera=st.camera, plane=st.plane, thickness_mm=float(T))
+            t2 = time.perf_counter()
+            render_s.append(t1 - t0)
+            measure_s.append(t2 - t1)
+            per_seed.append(score(res, holes))
+            warns.update(res.to_dict().get("warnings") or [])
+        found = min(p[0] for p in per_seed)
+        dmax = max(p[1] for p in per_seed)
+        cmax = max(p[2] for p in per_seed)
+        npairs = min(p[3] for p in per_seed)
         ok = found == len(holes) and dmax <= GOAL_MM[T] and cmax <= GOAL_MM[T]
         fails += not ok
-        warn = "; ".join(w for w in (res.to_dict().get("warnings") or []))[:90]
-        rows.append([f"{T}", lname, bname, f"{found}/{len(holes)}", f"{dmax:.4f}", f"{cmax:.4f} ({npairs})",
-                     f"{GOAL_MM[T]:.2f}", "met" if ok else "**missed**", warn or "—"])
+        each = lambda i: ", ".join(f"{p[i]:.4f}" for p in per_seed)  # noqa: E731
+        warn = "; ".join(sorted(warns))[:90]
+        rows.append([f"{T}", lname, bname, f"{found}/{len(holes)}", f"{dmax:.4f} ({each(1)})",
+                     f"{cmax:.4f} ({each(2)})", f"{npairs}", f"{GOAL_MM[T]:.2f}", "met" if ok else "**missed**",
+                     warn or "—"])
         print(rows[-1], flush=True)
     body = (
         "Independent ray-casting renderer (`benchmarks/reference/raycast.py`, no code shared with `sim/`), "
-        "3296 × 2472, the station's camera, demo plate 500 × 400 mm with 10 holes (Ø 8–60 mm), 8-bit, "
-        "blur σ 0.85 px, shot + read noise; measured with the true camera and plane.\n\n"
-        + md_table(["T mm", "lighting", "backlight", "holes", "worst Ø error mm", "worst centre-distance error mm (pairs)",
-                    "goal mm", "goal", "warnings"], rows)
+        "3296 × 2472, the station's camera, demo plate 500 × 400 mm with 10 holes (Ø 8–60 mm), 4 × 4 rays a pixel "
+        "near the edges and 16 × 16 in the pixels an edge crosses, the backlight alone falling off, 8-bit, "
+        f"blur σ 0.85 px, shot + read noise, {nseeds} noise seed(s) a cell; measured with the true camera and plane. "
+        "Errors: the worst over the seeds, then each seed's worst in brackets.\n\n"
+        + md_table(["T mm", "lighting", "backlight", "holes", "worst Ø error mm (per seed)",
+                    "worst centre-distance error mm (per seed)", "pairs", "goal mm", "goal", "warnings"], rows)
         + f"\n\nCells missing the goal: {fails} of {len(rows)}. Median render {np.median(render_s):.1f} s, "
         f"median measurement {np.median(measure_s) * 1000:.0f} ms (wall clock, loaded machine).\n"
     )
