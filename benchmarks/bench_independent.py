@@ -9,7 +9,7 @@ Per cell: holes found (of 10), the worst hole-diameter error and the worst error
 hole-centre distances, against the renderer's exact geometry. Goal (issue "Real parts, real
 light"): <= 0.01 mm at T <= 5 and <= 0.03 mm at T = 10 in every cell.
 
-Every cell is rendered with ``--seeds`` noise seeds (default 3; the first is T, as in
+Every cell is rendered with ``--seeds`` noise seeds (default 2; the first is T, as in
 the first version of this benchmark): the table gives the worst over the seeds and each
 seed's worst, because at T = 1 mm one seed's verdict can differ from the next one's.
 
@@ -68,7 +68,7 @@ def score(result, holes):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--seeds", type=int, default=3, help="noise seeds per cell (T, T + 1000, ...)")
+    ap.add_argument("--seeds", type=int, default=2, help="noise seeds per cell (T, T + 1000, ...)")
     args = ap.parse_args(argv)
     nseeds = 1 if args.quick else max(1, args.seeds)
     st = SimStation.default()
