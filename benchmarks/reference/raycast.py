@@ -9,12 +9,13 @@ evidence about the method, not about one renderer:
 * every pixel is integrated by supersampling, each ray cast from the projection centre
   through the distorted pixel: one ray per pixel far from every edge, ``ss`` x ``ss`` rays
   per pixel near one, and ``ss_edge`` x ``ss_edge`` rays in every pixel an edge crosses
-  (its rays disagree, or its and a neighbour's rays saw different surfaces).  A regular 4 x 4 grid reads
-  a thin wall crescent's coverage with an error that does not average out along the short
-  arc where it is widest: rendered that way (the first version of this renderer), the wall
-  grey the measurement pools there came out w = -0.22 instead of -0.167 at T = 1 mm, and
-  every hole read 0.005 mm large.  16 x 16 in the crossed pixels is converged to
-  < 0.002 mm on the demo plate (checked against 32 x 32);
+  (its rays disagree, or its and a neighbour's rays saw different surfaces).  A regular
+  4 x 4 grid reads a thin wall crescent's coverage with an error that does not average out
+  along the short arc where it is widest: rendered that way (the first version of this
+  renderer), the wall grey the measurement pools there came out w = -0.22 instead of
+  -0.167 at T = 1 mm, and every hole read 0.005 mm large.  With 16 x 16 rays in the crossed pixels the wall share
+  comes out -0.166 and every diameter and centre distance within 0.0005 mm of a 32 x 32
+  render (noise-free, T = 1 mm, wall darker: ``benchmarks/independent_cell.py``);
 * a ray that meets the top face (height T) inside the solid sees the top grey; otherwise it
   goes down through the plate's thickness and sees the wall grey if it enters the solid
   before height 0 (the wall of a hole, or the outline's wall facing the camera), else the
