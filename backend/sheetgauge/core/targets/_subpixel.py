@@ -87,21 +87,45 @@ def refine_along_normals(
     if n == 0:
         return xy.copy(), np.zeros(0, bool), np.zeros(0)
     t = np.arange(-half_px, half_px + 1e-9, step_px)
-    P = xy[:, None, :] + t[None, :, None] * nrm[:, None, :]
-    prof = sample_image(img, P)  # (N, K)
+    prof = sample_image(img, xy[:, None, :] + t[None, :, None] * nrm[:, None, :])  # (N, K)
     g = np.zeros_like(prof)
-    g[:, 1:-1] = (prof[:, 2:] - prof[:, :-2]) / (2 * step_px)
+    g[:, 1:-1] = (prof[:, 2:] - prof[:, :-2]) / (2 * step_px)  # central differences
     k0 = np.argmax(g[:, 1:-1], axis=1) + 1
     gmax = g[np.arange(n), k0]
-    K = len(t)
     rel = t[None, :] - t[k0][:, None]  # sample offsets from the peak sample
+    off, ok = _gaussian_peak_offset(g, rel, gmax, fit_half_px)
+    K = len(t)
+    ok &= (k0 > 1) & (k0 < K - 2) & (gmax > 0)
+    ok &= np.abs(off) <= 2 * step_px + 1e-9 + 0.5
+    off = np.where(ok, off, 0.0)
+    pos = t[k0] + off
+    ok &= np.abs(pos) < half_px - step_px
+    contrast = prof[:, -1] - prof[:, 0]
+    ok &= contrast > 0
+    return xy + pos[:, None] * nrm, ok, contrast
+
+
+# samples whose derivative is below this share of the peak's stay out of the Gaussian fit
+_PEAK_FLOOR = 0.2
+
+
+def _gaussian_peak_offset(
+    g: np.ndarray, rel: np.ndarray, gmax: np.ndarray, fit_half_px: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Offset of the Gaussian's peak from the peak sample, per profile ([Zhang2020],
+    eq. 1): a parabola ``ln g = c0 + c1 r + c2 r²`` fitted by weighted least squares
+    (weights ``g²``, the log's variance) to the derivative samples ``g`` within
+    ``fit_half_px`` of the peak sample (``rel``: each sample's offset from it), the
+    window's end samples excluded. Returns ``(-c1 / 2 c2, ok)``, ``ok`` where the
+    normal equations are regular, the parabola concave and at least 3 samples entered.
+    """
+    n = len(g)
     gpos = np.maximum(g, 1e-12)
-    sel = (np.abs(rel) <= fit_half_px + 1e-9) & (g > 0.2 * gmax[:, None])
+    sel = (np.abs(rel) <= fit_half_px + 1e-9) & (g > _PEAK_FLOOR * gmax[:, None])
     sel[:, 0] = False
     sel[:, -1] = False
     w = np.where(sel, gpos**2, 0.0)
     lg = np.log(gpos)
-    # weighted LS parabola ln g = c0 + c1 r + c2 r²  (r relative to the peak sample)
     r = rel
     S0 = w.sum(1)
     S1 = (w * r).sum(1)
@@ -123,14 +147,7 @@ def refine_along_normals(
     c1, c2 = sol[:, 1], sol[:, 2]
     with np.errstate(divide="ignore", invalid="ignore"):
         off = -c1 / (2 * c2)
-    ok = good & (c2 < 0) & (sel.sum(1) >= 3) & (k0 > 1) & (k0 < K - 2) & (gmax > 0)
-    ok &= np.abs(off) <= 2 * step_px + 1e-9 + 0.5
-    off = np.where(ok, off, 0.0)
-    pos = t[k0] + off
-    ok &= np.abs(pos) < half_px - step_px
-    contrast = prof[:, -1] - prof[:, 0]
-    ok &= contrast > 0
-    return xy + pos[:, None] * nrm, ok, contrast
+    return off, good & (c2 < 0) & (sel.sum(1) >= 3)
 
 
 def _phi(z):
@@ -161,6 +178,29 @@ def _step_profile(d, s, wa, wb):
         dd += sg * g
         ds += sg * (2 * g2 - z * g)
     return k * s * s * val, k * s * dd, k * s * ds
+
+
+# Grey levels start as the means of the pixels farther than this from the start point
+# along the normal (the plateaux either side of a blur of about 1 px)
+_PLATEAU_PX = 1.5
+# a square pixel's footprint across an edge is at least this wide (keeps the box
+# convolution of _step_profile finite for axis-aligned normals)
+_MIN_FOOTPRINT = 0.02
+# Gauss-Newton: the edge moves at most 1 px a step; the blur stays within the bounds
+# (px); a point is done when its steps fall below the tolerances (px)
+_MAX_STEP_PX = 1.0
+_SIGMA_BOUNDS_PX = (0.2, 5.0)
+_STEP_TOL_PX = 1e-6
+_SIGMA_TOL_PX = 1e-5
+# a fit is trusted with at least this many pixels, its edge at least 1 px inside the
+# window, and its blur off the bounds
+_MIN_PIXELS = 8
+_EDGE_MARGIN_PX = 1.0
+_SIGMA_OK_PX = (0.21, 4.9)
+# a group shares its medians only with at least this many good points; the second
+# pass (position only) needs fewer iterations
+_MIN_GROUP = 3
+_SHARED_ITERATIONS = 5
 
 
 def refine_edge_model(
@@ -198,9 +238,38 @@ def refine_edge_model(
     n = len(xy)
     if n == 0:
         return xy.copy(), np.zeros(0, bool), np.zeros(0), np.zeros(0)
+    vals, d, m = _normal_band(img, xy, nrm, half_px, tangent_half_px)
+    cnt = m.astype(np.float64).sum(1)
+    p = _initial_step(vals, d, m, sigma0_px, fixed)
+    p = _fit_blurred_step(p, vals, d, m, nrm, iterations, fixed is not None)
+    if shared is not False and shared is not None and fixed is None:
+        fa, fb, fs, okp = _group_medians(p, cnt, shared, half_px)
+        q, ok2, b2, s2 = refine_edge_model(
+            img, xy + np.where(okp, p[:, 2], 0.0).clip(-1, 1)[:, None] * nrm, nrm, half_px=half_px,
+            tangent_half_px=tangent_half_px, iterations=_SHARED_ITERATIONS, fixed=(fa, fb, fs),
+        )
+        return q, ok2 & okp, b2, s2
+    a, b, dl, s = p.T
+    ok = (
+        (cnt >= _MIN_PIXELS) & (b > 0) & (np.abs(dl) < half_px - _EDGE_MARGIN_PX) & np.isfinite(dl)
+        & (s < _SIGMA_OK_PX[1]) & (s > _SIGMA_OK_PX[0])
+    )
+    dl = np.where(ok, dl, 0.0)
+    return xy + dl[:, None] * nrm, ok, b, s
+
+
+def _normal_band(
+    img: np.ndarray, xy: np.ndarray, nrm: np.ndarray, half_px: float, tangent_half_px: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The pixels of a sheared band along each normal: for every step along the
+    normal's dominant axis, the 3 (or more) pixels across it nearest the normal line.
+
+    Returns ``(grey values, d, mask)``, each ``(N, M)``: ``d`` the pixel centres'
+    signed distance along the normal from the start point; ``mask`` the pixels inside
+    the image within ``half_px`` along and ``tangent_half_px`` across the normal.
+    """
+    n = len(xy)
     h, w = img.shape
-    # pixels of a sheared band along each normal: for every step along the dominant
-    # axis of the normal, the 3 (or more) pixels across it nearest the normal line
     W = int(np.ceil(half_px)) + 1
     k = np.arange(-W, W + 1)
     nb = int(np.ceil(tangent_half_px))
@@ -222,19 +291,37 @@ def refine_edge_model(
     ry = py - xy[:, 1:2]
     d = rx * nrm[:, 0:1] + ry * nrm[:, 1:2]
     tt = -rx * nrm[:, 1:2] + ry * nrm[:, 0:1]
-    m = inb & (np.abs(d) <= half_px) & (np.abs(tt) <= tangent_half_px)
-    mw = m.astype(np.float64)
-    cnt = mw.sum(1)
-    lo = np.where(m & (d < -1.5), vals, 0).sum(1) / np.maximum((m & (d < -1.5)).sum(1), 1)
-    hi = np.where(m & (d > 1.5), vals, 0).sum(1) / np.maximum((m & (d > 1.5)).sum(1), 1)
+    return vals, d, inb & (np.abs(d) <= half_px) & (np.abs(tt) <= tangent_half_px)
+
+
+def _initial_step(
+    vals: np.ndarray, d: np.ndarray, m: np.ndarray, sigma0_px: float, fixed: tuple | None
+) -> np.ndarray:
+    """Start parameters ``(a, b, δ = 0, s = sigma0_px)`` per point: the dark and bright
+    plateaux' mean grey levels, or the ``fixed`` ``(a, b, s)``."""
+    n = len(vals)
+    dark = m & (d < -_PLATEAU_PX)
+    bright = m & (d > _PLATEAU_PX)
+    lo = np.where(dark, vals, 0).sum(1) / np.maximum(dark.sum(1), 1)
+    hi = np.where(bright, vals, 0).sum(1) / np.maximum(bright.sum(1), 1)
     p = np.column_stack([lo, hi - lo, np.zeros(n), np.full(n, sigma0_px)])
     if fixed is not None:
         p[:, 0], p[:, 1], p[:, 3] = (np.broadcast_to(np.asarray(f, dtype=np.float64), (n,)) for f in fixed)
-    wa = np.maximum(np.abs(nrm[:, 0:1]), 0.02)
-    wb = np.maximum(np.abs(nrm[:, 1:2]), 0.02)
-    # Gauss–Newton, each point until its own step is negligible (most converge in a
-    # few iterations; the others go on alone)
-    active = np.ones(n, bool)
+    return p
+
+
+def _fit_blurred_step(
+    p: np.ndarray, vals: np.ndarray, d: np.ndarray, m: np.ndarray, nrm: np.ndarray, iterations: int,
+    position_only: bool,
+) -> np.ndarray:
+    """Gauss–Newton on ``(a, b, δ, s)`` per point (only ``δ`` with ``position_only``),
+    each point until its own step is negligible: most converge in a few iterations,
+    the others go on alone. Returns the parameters, ``(N, 4)``."""
+    p = p.copy()
+    mw = m.astype(np.float64)
+    wa = np.maximum(np.abs(nrm[:, 0:1]), _MIN_FOOTPRINT)
+    wb = np.maximum(np.abs(nrm[:, 1:2]), _MIN_FOOTPRINT)
+    active = np.ones(len(p), bool)
     for _ in range(iterations):
         act = np.nonzero(active)[0]
         if len(act) == 0:
@@ -246,7 +333,7 @@ def refine_edge_model(
         r = (vals[act] - (a[:, None] + b[:, None] * Pz)) * mwa
         jd = -(b[:, None] * dPd) * mwa
         step = np.zeros_like(pa)
-        if fixed is not None:  # only the edge position: a scalar normal equation per point
+        if position_only:  # a scalar normal equation per point
             step[:, 2] = (jd * r).sum(1) / ((jd * jd).sum(1) * (1 + 1e-6) + 1e-9)
         else:
             J = np.stack([mwa, Pz * mwa, jd, (b[:, None] * dPs) * mwa], -1)  # (n, K, 4)
@@ -258,31 +345,35 @@ def refine_edge_model(
                 step = np.linalg.solve(JtJ, Jtr[..., None])[..., 0]
             except np.linalg.LinAlgError:
                 break
-        step[:, 2] = np.clip(step[:, 2], -1.0, 1.0)
+        step[:, 2] = np.clip(step[:, 2], -_MAX_STEP_PX, _MAX_STEP_PX)
         pa = pa + step
-        pa[:, 3] = np.clip(pa[:, 3], 0.2, 5.0)
+        pa[:, 3] = np.clip(pa[:, 3], *_SIGMA_BOUNDS_PX)
         p[act] = pa
-        done = np.abs(step[:, 2]) < 1e-6
-        if fixed is None:
-            done &= np.abs(step[:, 3]) < 1e-5
+        done = np.abs(step[:, 2]) < _STEP_TOL_PX
+        if not position_only:
+            done &= np.abs(step[:, 3]) < _SIGMA_TOL_PX
         active[act[done]] = False
-    if shared is not False and shared is not None and fixed is None:
-        groups = np.zeros(n, np.int64) if shared is True else np.asarray(shared, dtype=np.int64)
-        okp = (cnt >= 8) & (p[:, 1] > 0) & np.isfinite(p[:, 2]) & (np.abs(p[:, 2]) < half_px - 1.0)
-        fa, fb, fs = p[:, 0].copy(), p[:, 1].copy(), p[:, 3].copy()
-        for g in np.unique(groups):
-            sel = groups == g
-            if (sel & okp).sum() >= 3:
-                med = np.median(p[sel & okp], axis=0)
-                fa[sel], fb[sel], fs[sel] = med[0], med[1], med[3]
-            else:
-                okp &= ~sel
-        q, ok2, b2, s2 = refine_edge_model(
-            img, xy + np.where(okp, p[:, 2], 0.0).clip(-1, 1)[:, None] * nrm, nrm, half_px=half_px,
-            tangent_half_px=tangent_half_px, iterations=5, fixed=(fa, fb, fs),
-        )
-        return q, ok2 & okp, b2, s2
-    a, b, dl, s = p.T
-    ok = (cnt >= 8) & (b > 0) & (np.abs(dl) < half_px - 1.0) & np.isfinite(dl) & (s < 4.9) & (s > 0.21)
-    dl = np.where(ok, dl, 0.0)
-    return xy + dl[:, None] * nrm, ok, b, s
+    return p
+
+
+def _group_medians(
+    p: np.ndarray, cnt: np.ndarray, shared: bool | np.ndarray, half_px: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per point, the medians of ``a, b, s`` over the good first-pass fits of its group
+    (``shared=True``: one group). Returns ``(a, b, s, ok)``; ``ok`` is False for bad
+    fits and for every point of a group with fewer than ``_MIN_GROUP`` good ones."""
+    n = len(p)
+    groups = np.zeros(n, np.int64) if shared is True else np.asarray(shared, dtype=np.int64)
+    okp = (
+        (cnt >= _MIN_PIXELS) & (p[:, 1] > 0) & np.isfinite(p[:, 2])
+        & (np.abs(p[:, 2]) < half_px - _EDGE_MARGIN_PX)
+    )
+    fa, fb, fs = p[:, 0].copy(), p[:, 1].copy(), p[:, 3].copy()
+    for g in np.unique(groups):
+        sel = groups == g
+        if (sel & okp).sum() >= _MIN_GROUP:
+            med = np.median(p[sel & okp], axis=0)
+            fa[sel], fb[sel], fs[sel] = med[0], med[1], med[3]
+        else:
+            okp &= ~sel
+    return fa, fb, fs, okp
