@@ -307,6 +307,27 @@ def _pencil_fit(points: list[np.ndarray], c0: np.ndarray, iters: int = 50) -> tu
     return c, float(np.sqrt(np.mean(res**2))), n
 
 
+# RANSAC on the Hough sinusoid ([Zhang2020], eq. 2): success probability, inlier share,
+# sample size, and a floor on the draws; two pair lines closer than this determinant
+# to parallel give no centre
+_RANSAC_P = 0.999
+_RANSAC_INLIERS = 0.5
+_RANSAC_SAMPLE = 2
+_RANSAC_MIN_DRAWS = 40
+_MIN_PAIR_DET = 0.2
+# a pair line is an inlier within this many robust spreads of the centre (at least
+# the floor, px); a centre needs this many inlier pair lines
+_INLIER_SPREADS = 2.5
+_INLIER_FLOOR_PX = 0.5
+_MIN_INLIER_LINES = 4
+# an edge belongs to the pencil within this many standard deviations of its line's
+# offset at the centre (at least the floor, px)
+_PENCIL_SDS = 5.0
+_PENCIL_FLOOR_PX = 0.3
+# an edge with fewer sub-pixel points than this gives no pair lines
+_MIN_EDGE_POINTS = 4
+
+
 def radial_center(
     edges: list[np.ndarray], c0: np.ndarray, *, rng: np.random.Generator | None = None, tol_px: float | None = None
 ) -> tuple[np.ndarray, float, np.ndarray]:
@@ -317,11 +338,26 @@ def radial_center(
     ``(center, rms_point_to_line_px, inlier_edge_mask)``.
     """
     rng = rng or np.random.default_rng(12345)
-    th_list, rho_list, lab, wts = [], [], [], []
+    th, rho, lab, sig_pt = _pair_lines(edges)
+    c = _ransac_centre(th, rho, lab, np.asarray(c0, dtype=np.float64), rng, tol_px)
+    ok = _pencil_members(edges, c, sig_pt)
+    if ok.sum() < 2:
+        raise ValueError("fewer than two radial edges pass through a common centre")
+    for _ in range(2):
+        c, rms, nr = _pencil_fit([edges[j] for j in range(len(edges)) if ok[j]], c)
+    return c, rms, ok
+
+
+def _pair_lines(edges: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[float]]:
+    """Every pair of points of one edge at least half the edge apart, as a line
+    ``(θ, ρ)`` of the Hough space: the normal angle and offset of the pair line, and
+    the edge it came from. Also each edge's point scatter about its own line (px;
+    ``inf`` for an edge too short to use)."""
+    th_list, rho_list, lab = [], [], []
     sig_pt = []
     for j, P in enumerate(edges):
         n = len(P)
-        if n < 4:
+        if n < _MIN_EDGE_POINTS:
             sig_pt.append(np.inf)
             continue
         # order along the edge, pair points at least half the edge apart
@@ -338,40 +374,50 @@ def radial_center(
         lab.append(np.full(len(th), j))
     if len(th_list) < 2:
         raise ValueError("fewer than two usable radial edges")
-    th = np.concatenate(th_list)
-    rho = np.concatenate(rho_list)
-    lab = np.concatenate(lab)
+    return np.concatenate(th_list), np.concatenate(rho_list), np.concatenate(lab), sig_pt
+
+
+def _ransac_centre(
+    th: np.ndarray, rho: np.ndarray, lab: np.ndarray, c0: np.ndarray, rng: np.random.Generator,
+    tol_px: float | None,
+) -> np.ndarray:
+    """RANSAC on the sinusoid ``ρ = x0 cos θ + y0 sin θ`` (eq. 2), each draw two pair
+    lines of different edges, then least squares on the best draw's inliers. A pair
+    line's distance from the centre is scored relative to the spread of all pair lines
+    (robust scale) unless ``tol_px`` is given, so the tolerance follows the noise."""
     A = np.column_stack([np.cos(th), np.sin(th)])
-    # RANSAC on the sinusoid rho = x0 cos th + y0 sin th (eq. 2: p = 0.999, w = 0.5, n = 2);
-    # a pair line's distance from the centre is scored relative to the spread of all
-    # pair lines (robust scale), so the tolerance follows the noise
-    m_iter = int(np.ceil(np.log(1 - 0.999) / np.log(1 - 0.5**2)))
-    best_score, best_c = -1.0, np.asarray(c0, dtype=np.float64)
+
+    def inlier_tol(r):
+        return tol_px if tol_px is not None else max(_INLIER_FLOOR_PX, _INLIER_SPREADS * np.median(r))
+
+    m_iter = int(np.ceil(np.log(1 - _RANSAC_P) / np.log(1 - _RANSAC_INLIERS**_RANSAC_SAMPLE)))
+    best_score, best_c = -1.0, c0
     labs = np.unique(lab)
-    for _ in range(max(m_iter, 40)):
+    for _ in range(max(m_iter, _RANSAC_MIN_DRAWS)):
         j1, j2 = rng.choice(labs, 2, replace=False)
         i1 = rng.choice(np.nonzero(lab == j1)[0])
         i2 = rng.choice(np.nonzero(lab == j2)[0])
         M = A[[i1, i2]]
-        if abs(np.linalg.det(M)) < 0.2:
+        if abs(np.linalg.det(M)) < _MIN_PAIR_DET:
             continue
         c = np.linalg.solve(M, rho[[i1, i2]])
         r = np.abs(A @ c - rho)
-        tol = tol_px if tol_px is not None else max(0.5, 2.5 * np.median(r))
-        score = float((r < tol).sum())
+        score = float((r < inlier_tol(r)).sum())
         if score > best_score:
             best_score, best_c = score, c
-    if best_score < 4:
+    if best_score < _MIN_INLIER_LINES:
         raise ValueError("RANSAC found no consistent centre of the radial edges")
     r = np.abs(A @ best_c - rho)
-    tol = tol_px if tol_px is not None else max(0.5, 2.5 * np.median(r))
-    inl = r < tol
-    c = np.linalg.lstsq(A[inl], rho[inl], rcond=None)[0]
-    # an edge belongs to the pencil when its own line passes the centre within what its
-    # points' scatter allows
+    inl = r < inlier_tol(r)
+    return np.linalg.lstsq(A[inl], rho[inl], rcond=None)[0]
+
+
+def _pencil_members(edges: list[np.ndarray], c: np.ndarray, sig_pt: list[float]) -> np.ndarray:
+    """Which edges belong to the pencil through ``c``: those whose own line passes the
+    centre within what their points' scatter allows."""
     ok = np.zeros(len(edges), bool)
     for j, P in enumerate(edges):
-        if len(P) < 4:
+        if len(P) < _MIN_EDGE_POINTS:
             continue
         m, dvec = _fit_line(P)
         nrm = np.array([-dvec[1], dvec[0]])
@@ -379,12 +425,27 @@ def radial_center(
         dist_c = (c - m) @ dvec
         # std of the line's offset at the centre: point scatter, lever arm of the angle
         sd = sig_pt[j] * np.sqrt(1.0 / len(P) + 12.0 * dist_c**2 / (len(P) * L**2))
-        ok[j] = abs((c - m) @ nrm) < max(0.3, 5 * sd)
-    if ok.sum() < 2:
-        raise ValueError("fewer than two radial edges pass through a common centre")
-    for _ in range(2):
-        c, rms, nr = _pencil_fit([edges[j] for j in range(len(edges)) if ok[j]], c)
-    return c, rms, ok
+        ok[j] = abs((c - m) @ nrm) < max(_PENCIL_FLOOR_PX, _PENCIL_SDS * sd)
+    return ok
+
+
+# the ring is probed at this many angles to find its bright runs' components
+_RING_PROBES = 720
+# rotating line: contour points within max(floor px, share x ring radius px) of it count
+_ROTATING_LINE_FLOOR_PX = 1.2
+_ROTATING_LINE_SHARE = 0.04
+# an edge's line refit keeps contour points within this distance (px) and within the
+# ring widened by these factors; the edge is sampled every _EDGE_SAMPLE_PX along it,
+# over at least _MIN_EDGE_SPAN_PX, and refined within _EDGE_HALF_PX of it
+_RESELECT_PX = 1.5
+_RING_SLACK = (0.85, 1.15)
+_EDGE_SAMPLE_PX = 0.5
+_MIN_EDGE_SPAN_PX = 2.0
+_EDGE_HALF_PX = 2.75
+# refined points farther than this many MADs from their edge's line are dropped (the
+# floor, px, keeps noise-free edges whole)
+_EDGE_OUTLIER_MADS = 4.0
+_EDGE_OUTLIER_FLOOR_PX = 0.1
 
 
 def _radial_edges(
@@ -398,78 +459,109 @@ def _radial_edges(
     dec: _Decoded,
     margin_px: float,
 ) -> list[np.ndarray]:
-    """Sub-pixel points of every radial edge of a decoded target."""
-    # the ring's bright runs are connected components: find their labels
-    t = np.arange(720) * (2 * np.pi / 720)
-    mid_px = to_image(np.full(720, (ri + ro) / 2), t)
-    ij = np.rint(mid_px).astype(int)
-    lv = labels[ij[:, 1], ij[:, 0]]
-    comps = [int(v) for v in np.unique(lv) if v > 0]
-    runs = bright_runs(dec.bits)
-    if len(comps) != runs:
+    """Sub-pixel points of every radial edge of a decoded target ([] when any edge of
+    the ring cannot be located cleanly)."""
+    comps = _ring_components(labels, to_image, ri, ro, dec)
+    if comps is None:
         return []
     c = e.center
     Einv = np.linalg.inv(ellipse_affine_frame(e))
     scale = np.sqrt(e.a * e.b)  # px per unit rho (rough)
-    thr = max(1.2, 0.04 * scale * ri)
-    edges: list[np.ndarray] = []
+    thr = max(_ROTATING_LINE_FLOOR_PX, _ROTATING_LINE_SHARE * scale * ri)
     bases: list[np.ndarray] = []
     normals: list[np.ndarray] = []
     for comp in comps:
-        bx, by, bw, bh = (int(v) for v in stats[comp, :4])
-        sub = (labels[by : by + bh, bx : bx + bw] == comp).astype(np.uint8)
-        ys, xs = np.nonzero(sub)
-        xs, ys = xs + bx, ys + by
-        x0, y0 = bx, by
-        cnts, _ = cv2.findContours(np.pad(sub, 1), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-        if not cnts:
+        lines = _run_edge_samples(labels, stats, comp, c, Einv, thr, ri, ro, margin_px)
+        if lines is None:
             return []
-        cont = max(cnts, key=len).reshape(-1, 2).astype(np.float64) + [x0 - 1, y0 - 1]
-        res = _rotating_line_edges(cont, c, thr)
-        if res is None:
-            return []
-        comp_centroid = np.array([xs.mean(), ys.mean()])
-        # contour points' radius in the central ellipse's affine frame (1 = its rim)
-        rho_c = np.linalg.norm((cont - c) @ Einv.T, axis=1)
-        for psi, pts in res:
-            # straight-line refit, reselect contour points near it, within the ring and
-            # on the ray's side of the centre (the opposite boundary may be collinear)
-            m, d = _fit_line(pts)
-            ray = np.array([np.cos(psi), np.sin(psi)])
-            for _ in range(2):
-                dist = np.abs((cont - m) @ np.array([-d[1], d[0]]))
-                sel = (dist < 1.5) & (rho_c > ri * 0.85) & (rho_c < ro * 1.15) & ((cont - c) @ ray > 0)
-                if sel.sum() < 4:
-                    return []
-                m, d = _fit_line(cont[sel])
-            # orient d outward
-            if (m - c) @ d < 0:
-                d = -d
-            s = (cont[sel] - m) @ d
-            s0, s1 = s.min() + margin_px, s.max() - margin_px
-            if s1 - s0 < 2.0:
-                return []
-            ss = np.arange(s0, s1 + 1e-9, 0.5)
-            nrm = np.array([-d[1], d[0]])
-            if (comp_centroid - m) @ nrm < 0:  # normal toward the bright run
-                nrm = -nrm
-            bases.append(m + ss[:, None] * d)
-            normals.append(np.repeat(nrm[None], len(ss), 0))
+        for base, nrm in lines:
+            bases.append(base)
+            normals.append(nrm)
     if not bases:
         return []
-    # one batched refinement for all edges; grey levels and blur shared along each
-    # straight edge, the position fitted per point
+    return _refine_radial_edges(img, bases, normals)
+
+
+def _ring_components(labels: np.ndarray, to_image, ri: float, ro: float, dec: _Decoded) -> list[int] | None:
+    """Labels of the connected components the ring's mid-circle passes through: its
+    bright runs, or ``None`` when their number is not the decoded code's."""
+    t = np.arange(_RING_PROBES) * (2 * np.pi / _RING_PROBES)
+    mid_px = to_image(np.full(_RING_PROBES, (ri + ro) / 2), t)
+    ij = np.rint(mid_px).astype(int)
+    lv = labels[ij[:, 1], ij[:, 0]]
+    comps = [int(v) for v in np.unique(lv) if v > 0]
+    return comps if len(comps) == bright_runs(dec.bits) else None
+
+
+def _run_edge_samples(
+    labels: np.ndarray, stats: np.ndarray, comp: int, c: np.ndarray, Einv: np.ndarray, thr: float,
+    ri: float, ro: float, margin_px: float,
+) -> list[tuple[np.ndarray, np.ndarray]] | None:
+    """The two radial edges of one bright run (step 1), each as sample points along its
+    straight line, ``margin_px`` clear of the arcs at both ends, with the normal toward
+    the run; ``None`` when an edge is not found or too short."""
+    bx, by, bw, bh = (int(v) for v in stats[comp, :4])
+    sub = (labels[by : by + bh, bx : bx + bw] == comp).astype(np.uint8)
+    ys, xs = np.nonzero(sub)
+    xs, ys = xs + bx, ys + by
+    cnts, _ = cv2.findContours(np.pad(sub, 1), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not cnts:
+        return None
+    cont = max(cnts, key=len).reshape(-1, 2).astype(np.float64) + [bx - 1, by - 1]
+    res = _rotating_line_edges(cont, c, thr)
+    if res is None:
+        return None
+    comp_centroid = np.array([xs.mean(), ys.mean()])
+    # contour points' radius in the central ellipse's affine frame (1 = its rim)
+    rho_c = np.linalg.norm((cont - c) @ Einv.T, axis=1)
+    out = []
+    for psi, pts in res:
+        # straight-line refit, reselect contour points near it, within the ring and
+        # on the ray's side of the centre (the opposite boundary may be collinear)
+        m, d = _fit_line(pts)
+        ray = np.array([np.cos(psi), np.sin(psi)])
+        for _ in range(2):
+            dist = np.abs((cont - m) @ np.array([-d[1], d[0]]))
+            sel = (
+                (dist < _RESELECT_PX) & (rho_c > ri * _RING_SLACK[0]) & (rho_c < ro * _RING_SLACK[1])
+                & ((cont - c) @ ray > 0)
+            )
+            if sel.sum() < _MIN_EDGE_POINTS:
+                return None
+            m, d = _fit_line(cont[sel])
+        # orient d outward
+        if (m - c) @ d < 0:
+            d = -d
+        s = (cont[sel] - m) @ d
+        s0, s1 = s.min() + margin_px, s.max() - margin_px
+        if s1 - s0 < _MIN_EDGE_SPAN_PX:
+            return None
+        ss = np.arange(s0, s1 + 1e-9, _EDGE_SAMPLE_PX)
+        nrm = np.array([-d[1], d[0]])
+        if (comp_centroid - m) @ nrm < 0:  # normal toward the bright run
+            nrm = -nrm
+        out.append((m + ss[:, None] * d, np.repeat(nrm[None], len(ss), 0)))
+    return out
+
+
+def _refine_radial_edges(img: np.ndarray, bases: list[np.ndarray], normals: list[np.ndarray]) -> list[np.ndarray]:
+    """Step 2: one batched sub-pixel refinement of all edges' samples, grey levels and
+    blur shared along each straight edge, the position fitted per point; then each
+    edge's gross outliers from its fitted line dropped. [] when an edge keeps fewer
+    than 4 points."""
     lab = np.concatenate([np.full(len(b), j) for j, b in enumerate(bases)])
-    q, ok, _, _ = refine_edge_model(img, np.concatenate(bases), np.concatenate(normals), half_px=2.75, shared=lab)
+    q, ok, _, _ = refine_edge_model(
+        img, np.concatenate(bases), np.concatenate(normals), half_px=_EDGE_HALF_PX, shared=lab
+    )
+    edges: list[np.ndarray] = []
     for j in range(len(bases)):
         qj = q[(lab == j) & ok]
-        if len(qj) < 4:
+        if len(qj) < _MIN_EDGE_POINTS:
             return []
-        # drop gross outliers from the fitted line
         m2, d2 = _fit_line(qj)
         r2 = (qj - m2) @ np.array([-d2[1], d2[0]])
         mad = 1.4826 * np.median(np.abs(r2 - np.median(r2))) + 1e-4
-        edges.append(qj[np.abs(r2 - np.median(r2)) < max(4 * mad, 0.1)])
+        edges.append(qj[np.abs(r2 - np.median(r2)) < max(_EDGE_OUTLIER_MADS * mad, _EDGE_OUTLIER_FLOOR_PX)])
     return edges
 
 
@@ -556,6 +648,18 @@ def _ring_boundary_ellipses(img: np.ndarray, e: Ellipse, ri: float, ro: float, d
 # detection
 
 
+# a candidate central circle: at least this share of the smallest circle's area, an
+# ellipse no flatter than this, and a mask area this close to the fitted ellipse's
+_MIN_AREA_SHARE = 0.5
+_MAX_ASPECT = 10.0
+_AREA_AGREEMENT = (0.8, 1.2)
+# the profiles' windows stay clear of the arcs at both ends of a radial edge: this
+# share of the ring's width, within bounds (px); a radial centre needs 4 edges
+_EDGE_MARGIN_SHARE = 0.15
+_EDGE_MARGIN_BOUNDS_PX = (2.5, 6.0)
+_MIN_RADIAL_EDGES = 4
+
+
 def detect_coded_targets(
     image: np.ndarray,
     *,
@@ -582,82 +686,122 @@ def detect_coded_targets(
     if not 1.0 < ri < ro:
         raise ValueError(f"need 1 < ring_inner_ratio < ring_outer_ratio, got {ri}, {ro}")
     img = as_float_image(image)
-    h, w = img.shape
     mask, full = _bright_mask(img, window_px)
     mc = float(min_contrast) if min_contrast is not None else max(8.0, 0.15 * full)
     nlab, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
     found: list[CodedTarget] = []
-    min_area = np.pi * min_center_radius_px**2 * 0.5
     for k in range(1, nlab):
-        x, y, bw, bh, area = stats[k]
-        if area < min_area or x <= 1 or y <= 1 or x + bw >= w - 1 or y + bh >= h - 1:
+        e0 = _central_ellipse(labels, stats, k, min_center_radius_px)
+        read = None if e0 is None else _read_target(img, e0, ri, ro, mc)
+        if read is None:
             continue
-        sub = (labels[y : y + bh, x : x + bw] == k).astype(np.uint8)
-        cnts, _ = cv2.findContours(np.pad(sub, 1), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-        if not cnts:
-            continue
-        cont = max(cnts, key=len).reshape(-1, 2).astype(np.float64) + [x - 1, y - 1]
-        if len(cont) < 8:
-            continue
-        try:
-            e0 = fit_ellipse(cont)
-        except EllipseFitError:
-            continue
-        if e0.b < min_center_radius_px * 0.5 or e0.a / e0.b > 10:
-            continue
-        # the contour runs through the boundary pixels' centres: about half a pixel inside the mask
-        if not 0.8 < area / (np.pi * (e0.a + 0.5) * (e0.b + 0.5)) < 1.2:
-            continue
-        # quick ring-presence test before the sub-pixel work
-        dec0 = _decode(img, _affine_map(e0), ri, ro, mc)
-        if isinstance(dec0, str):
-            continue
-        try:
-            e, n_center, _ = fit_dot_ellipse(img, e0, dark_inside=False)
-        except EllipseFitError:
-            continue
-        dec = _decode(img, _affine_map(e), ri, ro, mc)
-        if isinstance(dec, str):
-            continue
-        code = canonical_code(dec.bits)
-        if not is_valid_code(code):
-            continue
-        center = e.center
-        method = "ellipse"
-        n_edges, rms = 0, float("nan")
+        e, n_center, dec, code = read
+        reading = (e.center, "ellipse", 0, float("nan"))
         if radial:
-            try:
-                # keep the profiles' windows clear of the arcs at both ends of an edge
-                margin = float(np.clip(0.15 * (ro - ri) * np.sqrt(e.a * e.b), 2.5, 6.0))
-                edges = _radial_edges(img, labels, stats, e, _affine_map(e), ri, ro, dec, margin)
-                if len(edges) >= 4:
-                    c_rad, rms, ok = radial_center(edges, e.center)
-                    n_edges = int(ok.sum())
-                    # re-read the code in the exact projective frame of the radial centre
-                    pm = _projective_map(e, c_rad)
-                    dec2 = _decode(img, pm, ri, ro, mc) if pm is not None else "no projective frame"
-                    if isinstance(dec2, str) or canonical_code(dec2.bits) != code:
-                        continue  # the two readings disagree: reject rather than guess
-                    center, method = c_rad, "radial"
-            except (ValueError, np.linalg.LinAlgError):
-                pass
+            got = _radial_reading(img, labels, stats, e, ri, ro, dec, code, mc)
+            if got is _MISREAD:
+                continue  # the two readings disagree: reject rather than guess
+            reading = got if got is not None else reading
         rings = _ring_boundary_ellipses(img, e, ri, ro, dec) if ring_fits else ()
-        found.append(
-            CodedTarget(
-                code=int(code),
-                center_px=(float(center[0]), float(center[1])),
-                ellipse_center_px=(float(e.center[0]), float(e.center[1])),
-                method=method,
-                ellipse=e,
-                n_radial_edges=n_edges,
-                radial_residual_px=rms,
-                contrast=dec.contrast,
-                bits=dec.bits,
-                n_center_points=int(n_center),
-                ring_ellipses=rings,
-                concentric_center_px=_concentric_center(e, int(n_center), rings),
-            )
-        )
+        found.append(_coded_target(e, n_center, dec, code, reading, rings))
     # one target per code: duplicates mean a misread somewhere; keep none of them
     codes = [t.code for t in found]
     return [t for t in found if codes.count(t.code) == 1]
+
+
+def _central_ellipse(labels: np.ndarray, stats: np.ndarray, k: int, min_center_radius_px: float) -> Ellipse | None:
+    """The ellipse fitted to bright component ``k``'s outline, if the component could be
+    a target's central circle: large enough, clear of the image border, not too flat,
+    and filling its ellipse."""
+    h, w = labels.shape
+    x, y, bw, bh, area = stats[k]
+    min_area = np.pi * min_center_radius_px**2 * _MIN_AREA_SHARE
+    if area < min_area or x <= 1 or y <= 1 or x + bw >= w - 1 or y + bh >= h - 1:
+        return None
+    sub = (labels[y : y + bh, x : x + bw] == k).astype(np.uint8)
+    cnts, _ = cv2.findContours(np.pad(sub, 1), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not cnts:
+        return None
+    cont = max(cnts, key=len).reshape(-1, 2).astype(np.float64) + [x - 1, y - 1]
+    if len(cont) < 8:
+        return None
+    try:
+        e0 = fit_ellipse(cont)
+    except EllipseFitError:
+        return None
+    if e0.b < min_center_radius_px * 0.5 or e0.a / e0.b > _MAX_ASPECT:
+        return None
+    # the contour runs through the boundary pixels' centres: about half a pixel inside the mask
+    if not _AREA_AGREEMENT[0] < area / (np.pi * (e0.a + 0.5) * (e0.b + 0.5)) < _AREA_AGREEMENT[1]:
+        return None
+    return e0
+
+
+def _read_target(img: np.ndarray, e0: Ellipse, ri: float, ro: float, mc: float):
+    """A candidate's sub-pixel central ellipse and its code: ``(ellipse, n_center_points,
+    decoded ring, code)``, or ``None`` when the ring does not read cleanly around the
+    pixel ellipse ``e0`` (a quick test before the sub-pixel work) or around the
+    sub-pixel one, or its code is not valid."""
+    if isinstance(_decode(img, _affine_map(e0), ri, ro, mc), str):
+        return None
+    try:
+        e, n_center, _ = fit_dot_ellipse(img, e0, dark_inside=False)
+    except EllipseFitError:
+        return None
+    dec = _decode(img, _affine_map(e), ri, ro, mc)
+    if isinstance(dec, str):
+        return None
+    code = canonical_code(dec.bits)
+    if not is_valid_code(code):
+        return None
+    return e, n_center, dec, code
+
+
+def _coded_target(e: Ellipse, n_center: int, dec: _Decoded, code: int, reading: tuple, rings: tuple) -> CodedTarget:
+    """The record of a decoded target; ``reading = (center, method, n_radial_edges,
+    radial_residual_px)``."""
+    center, method, n_edges, rms = reading
+    return CodedTarget(
+        code=int(code),
+        center_px=(float(center[0]), float(center[1])),
+        ellipse_center_px=(float(e.center[0]), float(e.center[1])),
+        method=method,
+        ellipse=e,
+        n_radial_edges=n_edges,
+        radial_residual_px=rms,
+        contrast=dec.contrast,
+        bits=dec.bits,
+        n_center_points=int(n_center),
+        ring_ellipses=rings,
+        concentric_center_px=_concentric_center(e, int(n_center), rings),
+    )
+
+
+_MISREAD = object()  # _radial_reading's answer when the projective re-read disagrees
+
+
+def _radial_reading(
+    img: np.ndarray, labels: np.ndarray, stats: np.ndarray, e: Ellipse, ri: float, ro: float, dec: _Decoded,
+    code: int, mc: float,
+):
+    """The radial-edge centre of a decoded target, ``(center, "radial", n_edges, rms)``;
+    ``None`` where it cannot be computed (the ellipse centre stands), ``_MISREAD`` where
+    the code re-read in the exact projective frame of that centre differs. Should the
+    re-reading itself fail, the ellipse centre stands with the radial fit's figures."""
+    try:
+        margin = float(np.clip(_EDGE_MARGIN_SHARE * (ro - ri) * np.sqrt(e.a * e.b), *_EDGE_MARGIN_BOUNDS_PX))
+        edges = _radial_edges(img, labels, stats, e, _affine_map(e), ri, ro, dec, margin)
+        if len(edges) < _MIN_RADIAL_EDGES:
+            return None
+        c_rad, rms, ok = radial_center(edges, e.center)
+    except (ValueError, np.linalg.LinAlgError):
+        return None
+    n_edges = int(ok.sum())
+    try:
+        pm = _projective_map(e, c_rad)
+        dec2 = _decode(img, pm, ri, ro, mc) if pm is not None else "no projective frame"
+        if isinstance(dec2, str) or canonical_code(dec2.bits) != code:
+            return _MISREAD
+    except (ValueError, np.linalg.LinAlgError):
+        return e.center, "ellipse", n_edges, rms
+    return c_rad, "radial", n_edges, rms
