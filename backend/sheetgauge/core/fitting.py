@@ -531,6 +531,12 @@ def _rr_jacobian(pts: np.ndarray, p: np.ndarray) -> np.ndarray:
     return J
 
 
+# without a start, the corner radius starts at this share of the half width
+_RC_START_SHARE = 0.1
+# the start's corner-radius angle phi stays off +-pi/2, where d rc / d phi vanishes
+_PHI_START_BOUND = 0.999
+
+
 def fit_rounded_rect(xy: np.ndarray, *, slot: bool, keep: np.ndarray | None = None,
                      init: np.ndarray | None = None) -> RoundedRectFit:
     """Geometric least-squares rounded rectangle (``slot=True``: a slot, whose ends are
@@ -543,8 +549,6 @@ def fit_rounded_rect(xy: np.ndarray, *, slot: bool, keep: np.ndarray | None = No
     from the residuals, ``cov = s^2 (J^T J)^-1`` at the solution in
     (cx, cy, angle, length, width, rc).
     """
-    import cv2
-
     raw = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
     finite = np.isfinite(raw).all(axis=1)
     sel = finite if keep is None else finite & np.asarray(keep, bool)
@@ -552,16 +556,56 @@ def fit_rounded_rect(xy: np.ndarray, *, slot: bool, keep: np.ndarray | None = No
     npar = 5 if slot else 6
     if len(pts) < npar + 2:
         raise FitError(f"need at least {npar + 2} points for a {'slot' if slot else 'rectangle'}, got {len(pts)}")
+    p = _rr_solve(pts, _rr_start(pts, init), slot)
+    res = rounded_rect_distance(pts, p)
+    cov6 = _rr_covariance(pts, p, res, slot)
+    se = np.sqrt(np.abs(np.diag(cov6)))
+    inliers = np.zeros(len(raw), bool)
+    inliers[np.flatnonzero(sel)] = True
+    return RoundedRectFit(
+        center=p[:2].copy(),
+        angle=float(p[2]),
+        length=float(2 * p[3]),
+        width=float(2 * p[4]),
+        corner_radius=float(p[5]),
+        is_slot=slot,
+        rms=float(np.sqrt(np.mean(res**2))),
+        form=float(res.max() - res.min()),
+        center_se=se[:2],
+        angle_se=float(se[2]),
+        length_se=float(se[3]),
+        width_se=float(se[4]),
+        corner_radius_se=float(se[5]),
+        n_points=len(pts),
+        inliers=inliers,
+        cov=cov6,
+    )
+
+
+def _rr_start(pts: np.ndarray, init: np.ndarray | None) -> tuple[float, ...]:
+    """Start ``(cx, cy, angle, A, B, rc)``: ``init``, or the minimum-area rectangle of the
+    points with ``A`` along its longer side and slightly rounded corners."""
+    import cv2
+
     if init is None:
         (cx, cy), (w, h), ang = cv2.minAreaRect(pts.astype(np.float32))
         if w < h:
             w, h, ang = h, w, ang + 90.0
-        cx, cy, th, A, B, rc = cx, cy, np.radians(ang), 0.5 * w, 0.5 * h, 0.1 * 0.5 * h
+        start = cx, cy, np.radians(ang), 0.5 * w, 0.5 * h, _RC_START_SHARE * 0.5 * h
     else:
-        cx, cy, th, A, B, rc = (float(v) for v in init)
-    if not (A > 0 and B > 0):
+        start = tuple(float(v) for v in init)
+    if not (start[3] > 0 and start[4] > 0):
         raise FitError("degenerate points for a rectangle (no extent)")
-    x0 = np.array([cx, cy, th, A, B] + ([] if slot else [np.arcsin(np.clip(2 * rc / B - 1, -0.999, 0.999))]))
+    return start
+
+
+def _rr_solve(pts: np.ndarray, start: tuple[float, ...], slot: bool) -> np.ndarray:
+    """Levenberg-Marquardt from ``start`` in the unbounded parameters of :func:`_rr_params`;
+    returns ``(cx, cy, angle, A, B, rc)`` with ``A >= B``, the angle in [-pi/2, pi/2)
+    and ``0 <= rc <= B``."""
+    cx, cy, th, A, B, rc = start
+    phi = [] if slot else [np.arcsin(np.clip(2 * rc / B - 1, -_PHI_START_BOUND, _PHI_START_BOUND))]
+    x0 = np.array([cx, cy, th, A, B] + phi)
 
     def fun(x):
         return rounded_rect_distance(pts, _rr_params(x, slot))
@@ -574,15 +618,18 @@ def fit_rounded_rect(xy: np.ndarray, *, slot: bool, keep: np.ndarray | None = No
         return np.column_stack([J6[:, :4], dB, J6[:, 5] * 0.5 * x[4] * np.cos(x[5])])
 
     sol = least_squares(fun, x0, jac=jac, method="lm")
-    p = _rr_params(sol.x, slot)
-    cx, cy, th, A, B, rc = p
+    cx, cy, th, A, B, rc = _rr_params(sol.x, slot)
     A, B = abs(A), abs(B)
     if B > A:  # keep A along the length
         th, A, B = th + np.pi / 2, B, A
     th = (th + np.pi / 2) % np.pi - np.pi / 2
-    p = np.array([cx, cy, th, A, B, min(abs(rc), B)])
-    res = rounded_rect_distance(pts, p)
-    # covariance in (cx, cy, angle, length, width, rc): half extents -> full extents
+    return np.array([cx, cy, th, A, B, min(abs(rc), B)])
+
+
+def _rr_covariance(pts: np.ndarray, p: np.ndarray, res: np.ndarray, slot: bool) -> np.ndarray:
+    """Covariance of ``(cx, cy, angle, length, width, rc)`` from the residuals,
+    ``s² (JᵀJ)⁻¹`` (a slot's ``rc = width / 2`` follows the width)."""
+    # half extents -> full extents
     J = _rr_jacobian(pts, p) * np.array([1, 1, 1, 0.5, 0.5, 1])
     if slot:
         J = np.column_stack([J[:, :4], J[:, 4] + 0.5 * J[:, 5]])  # rc = width / 2
@@ -598,24 +645,4 @@ def fit_rounded_rect(xy: np.ndarray, *, slot: bool, keep: np.ndarray | None = No
         cov6[5, :5] = cov6[4, :5] / 2
         cov6[:5, 5] = cov6[:5, 4] / 2
         cov6[5, 5] = cov6[4, 4] / 4
-    se = np.sqrt(np.abs(np.diag(cov6)))
-    inliers = np.zeros(len(raw), bool)
-    inliers[np.flatnonzero(sel)] = True
-    return RoundedRectFit(
-        center=p[:2].copy(),
-        angle=float(th),
-        length=float(2 * A),
-        width=float(2 * B),
-        corner_radius=float(p[5]),
-        is_slot=slot,
-        rms=float(np.sqrt(np.mean(res**2))),
-        form=float(res.max() - res.min()),
-        center_se=se[:2],
-        angle_se=float(se[2]),
-        length_se=float(se[3]),
-        width_se=float(se[4]),
-        corner_radius_se=float(se[5]),
-        n_points=n,
-        inliers=inliers,
-        cov=cov6,
-    )
+    return cov6
