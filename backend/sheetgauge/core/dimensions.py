@@ -345,6 +345,14 @@ def wall_u_distance(wall, ca, cb, e) -> float:
     return abs(float((wall[0][cb][0] - wall[0][ca][0]) @ e)) * wall[1]
 
 
+# every pair of circle centres up to this many circles; beyond, each circle's nearest
+# neighbours only (module docstring)
+_ALL_PAIRS_MAX_CIRCLES = 16
+_NEAREST_NEIGHBOURS = 4
+# straight edges closer than this to parallel (deg) have a line distance
+_PARALLEL_DEG = 0.5
+
+
 def auto_dimensions(circles, lines, outer_xy, *, model: UncertaintyModel, min_parallel_gap: float = 1.0,
                     wall=None, height=None) -> list[Dimension]:
     """The automatic dimension set (see the module docstring).
@@ -355,62 +363,94 @@ def auto_dimensions(circles, lines, outer_xy, *, model: UncertaintyModel, min_pa
     standard error of the wall share) where thin crescents merged with their edge;
     ``height``: {circle id: (centre shift (2,), radius shift) per mm of thickness}.
     """
+    dims = _diameters(circles, model, wall, height)
+    dims += _centre_distances(circles, model, wall, height)
+    if outer_xy is not None and len(outer_xy) >= 3:
+        dims += _extents(outer_xy, lines, model)
+    dims += _line_distances(lines, model, min_parallel_gap)
+    return dims
+
+
+def _diameters(circles, model: UncertaintyModel, wall, height) -> list[Dimension]:
+    """Every circle's diameter."""
     dims: list[Dimension] = []
     for cid, c in circles:
         u_fit = float(np.hypot(2.0 * float(c.radius_se), wall_u_diameter(wall, cid)))
         D = model.corrected(2.0 * c.radius)
         u = model.total(D, u_fit, g_diameter(model, c.center, c.radius, circle_height_shift(height, cid)))
         dims.append(Dimension(f"{cid}.diameter", D, "diameter", (cid,), uncertainty=u, u_fit=u_fit))
-    n = len(circles)
-    if n >= 2:
-        C = np.array([c.center for _, c in circles])
-        D = np.hypot(*(C[:, None, :] - C[None, :, :]).transpose(2, 0, 1))
-        pairs = set()
-        if n <= 16:
-            pairs = {(i, j) for i in range(n) for j in range(i + 1, n)}
-        else:
-            nn = np.argsort(D, axis=1)[:, 1:5]
-            pairs = {tuple(sorted((i, int(j)))) for i in range(n) for j in nn[i]}
-        for i, j in sorted(pairs):
-            (ia, ca), (ib, cb) = circles[i], circles[j]
-            L, u = _circle_distance(ca, cb)
-            e = (cb.center - ca.center) / max(L, 1e-12)
-            u = float(np.hypot(u, wall_u_distance(wall, ia, ib, e)))
-            L = model.corrected(L)
-            hA, hB = circle_height_shift(height, ia), circle_height_shift(height, ib)
-            uu = model.total(L, u, g_distance(model, ca.center, cb.center, None if hA is None else hA[0],
-                                              None if hB is None else hB[0]))
-            dims.append(Dimension(f"{ia}-{ib}.distance", L, "center_distance", (ia, ib), uncertainty=uu, u_fit=u))
-    if outer_xy is not None and len(outer_xy) >= 3:
-        P = np.asarray(outer_xy, dtype=np.float64)
-        P = P[np.isfinite(P).all(axis=1)]
-        if lines:
-            lid, lf = max(lines, key=lambda it: it[1].length)
-            axis = lf.direction
-            ref = (lid,)
-        else:
-            m = P.mean(axis=0)
-            _, _, Vt = np.linalg.svd(P - m, full_matrices=False)
-            axis = Vt[0]
-            ref = ()
-        if axis[0] < 0 or (axis[0] == 0 and axis[1] < 0):
-            axis = -axis
-        perp = np.array([-axis[1], axis[0]])
-        # extremes of an edge-point cloud: each end is one point's noise
-        u_ext = float(np.sqrt(2.0) * point_noise(P))
-        for name, ax in (("overall_length", axis), ("overall_width", perp)):
-            s = P @ ax
-            L = model.corrected(float(s.max() - s.min()))
-            g = g_along(model, P[int(np.argmin(s))], P[int(np.argmax(s))], ax)
-            dims.append(
-                Dimension(name, L, "extent", ref, uncertainty=model.total(L, u_ext, g), u_fit=u_ext,
-                          extra={"axis": [float(ax[0]), float(ax[1])]})
-            )
+    return dims
+
+
+def _circle_pairs(centers: np.ndarray) -> list[tuple[int, int]]:
+    """Index pairs ``i < j`` of the circles whose centre distance is dimensioned: all of
+    them for up to ``_ALL_PAIRS_MAX_CIRCLES``, else each circle's nearest neighbours."""
+    n = len(centers)
+    if n <= _ALL_PAIRS_MAX_CIRCLES:
+        return sorted({(i, j) for i in range(n) for j in range(i + 1, n)})
+    D = np.hypot(*(centers[:, None, :] - centers[None, :, :]).transpose(2, 0, 1))
+    nn = np.argsort(D, axis=1)[:, 1:_NEAREST_NEIGHBOURS + 1]
+    return sorted({tuple(sorted((i, int(j)))) for i in range(n) for j in nn[i]})
+
+
+def _centre_distances(circles, model: UncertaintyModel, wall, height) -> list[Dimension]:
+    """The distances between circle centres (:func:`_circle_pairs`)."""
+    if len(circles) < 2:
+        return []
+    dims: list[Dimension] = []
+    for i, j in _circle_pairs(np.array([c.center for _, c in circles])):
+        (ia, ca), (ib, cb) = circles[i], circles[j]
+        L, u = _circle_distance(ca, cb)
+        e = (cb.center - ca.center) / max(L, 1e-12)
+        u = float(np.hypot(u, wall_u_distance(wall, ia, ib, e)))
+        L = model.corrected(L)
+        hA, hB = circle_height_shift(height, ia), circle_height_shift(height, ib)
+        uu = model.total(L, u, g_distance(model, ca.center, cb.center, None if hA is None else hA[0],
+                                          None if hB is None else hB[0]))
+        dims.append(Dimension(f"{ia}-{ib}.distance", L, "center_distance", (ia, ib), uncertainty=uu, u_fit=u))
+    return dims
+
+
+def _extents(outer_xy, lines, model: UncertaintyModel) -> list[Dimension]:
+    """Overall length and width of the outer contour's points, along the longest
+    straight edge (or the points' principal axis) and across it."""
+    P = np.asarray(outer_xy, dtype=np.float64)
+    P = P[np.isfinite(P).all(axis=1)]
+    if lines:
+        lid, lf = max(lines, key=lambda it: it[1].length)
+        axis = lf.direction
+        ref = (lid,)
+    else:
+        m = P.mean(axis=0)
+        _, _, Vt = np.linalg.svd(P - m, full_matrices=False)
+        axis = Vt[0]
+        ref = ()
+    if axis[0] < 0 or (axis[0] == 0 and axis[1] < 0):
+        axis = -axis
+    perp = np.array([-axis[1], axis[0]])
+    # extremes of an edge-point cloud: each end is one point's noise
+    u_ext = float(np.sqrt(2.0) * point_noise(P))
+    dims: list[Dimension] = []
+    for name, ax in (("overall_length", axis), ("overall_width", perp)):
+        s = P @ ax
+        L = model.corrected(float(s.max() - s.min()))
+        g = g_along(model, P[int(np.argmin(s))], P[int(np.argmax(s))], ax)
+        dims.append(
+            Dimension(name, L, "extent", ref, uncertainty=model.total(L, u_ext, g), u_fit=u_ext,
+                      extra={"axis": [float(ax[0]), float(ax[1])]})
+        )
+    return dims
+
+
+def _line_distances(lines, model: UncertaintyModel, min_parallel_gap: float) -> list[Dimension]:
+    """The distance between every pair of parallel straight edges at least
+    ``min_parallel_gap`` apart that overlap along their length."""
+    dims: list[Dimension] = []
     for a in range(len(lines)):
         for b in range(a + 1, len(lines)):
             (ia, la), (ib, lb) = lines[a], lines[b]
             ang = np.degrees(np.arccos(min(1.0, abs(float(la.direction @ lb.direction)))))
-            if ang > 0.5:
+            if ang > _PARALLEL_DEG:
                 continue
             r = _line_distance(la, lb)
             if r is None or r[0] < min_parallel_gap:
