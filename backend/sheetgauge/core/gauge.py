@@ -122,6 +122,47 @@ def type1_study(values, reference: float, tolerance: float) -> Type1Study:
     return Type1Study(n, float(reference), float(tolerance), mean, s, bias, t, p, cg, cgk, capable, min_tol)
 
 
+@dataclass(frozen=True)
+class _TwoWayAnova:
+    """Sums of squares and degrees of freedom of the crossed design ``x[a, t, p]``
+    (appraiser, part, their interaction, repeatability), and the derived mean squares."""
+
+    k: int  # appraisers
+    r: int  # trials
+    n: int  # parts
+    ss_a: float
+    ss_p: float
+    ss_ap: float
+    ss_e: float
+    ss_total: float
+
+    @classmethod
+    def of(cls, x: np.ndarray) -> _TwoWayAnova:
+        k, r, n = x.shape
+        g = x.mean()
+        a_mean = x.mean(axis=(1, 2))
+        p_mean = x.mean(axis=(0, 1))
+        cell = x.mean(axis=1)  # (k, n)
+        return cls(
+            k, r, n,
+            ss_a=n * r * float(((a_mean - g) ** 2).sum()),
+            ss_p=k * r * float(((p_mean - g) ** 2).sum()),
+            ss_ap=r * float(((cell - a_mean[:, None] - p_mean[None, :] + g) ** 2).sum()),
+            ss_e=float(((x - cell[:, None, :]) ** 2).sum()),
+            ss_total=float(((x - g) ** 2).sum()),
+        )
+
+    @property
+    def dfs(self) -> tuple[int, int, int, int]:
+        k, r, n = self.k, self.r, self.n
+        return k - 1, n - 1, (k - 1) * (n - 1), k * n * (r - 1)
+
+    @property
+    def mean_squares(self) -> tuple[float, float, float, float]:
+        df_a, df_p, df_ap, df_e = self.dfs
+        return self.ss_a / df_a, self.ss_p / df_p, self.ss_ap / df_ap, self.ss_e / df_e
+
+
 def grr_anova(x, tolerance: float | None = None, alpha_interaction: float = ALPHA_INTERACTION) -> GrrAnova:
     """Crossed gauge R&R, ANOVA method. ``x[a, t, p]``: appraiser a, trial t, part p."""
     x = np.asarray(x, dtype=float)
@@ -132,26 +173,37 @@ def grr_anova(x, tolerance: float | None = None, alpha_interaction: float = ALPH
         raise ValueError(f"gauge R&R needs >= 2 appraisers, trials and parts, got {k}, {r}, {n}")
     if not np.all(np.isfinite(x)):
         raise ValueError("gauge R&R values must be finite")
-    g = x.mean()
-    a_mean = x.mean(axis=(1, 2))
-    p_mean = x.mean(axis=(0, 1))
-    cell = x.mean(axis=1)  # (k, n)
-    ss_a = n * r * float(((a_mean - g) ** 2).sum())
-    ss_p = k * r * float(((p_mean - g) ** 2).sum())
-    ss_ap = r * float(((cell - a_mean[:, None] - p_mean[None, :] + g) ** 2).sum())
-    ss_e = float(((x - cell[:, None, :]) ** 2).sum())
-    df_a, df_p, df_ap, df_e = k - 1, n - 1, (k - 1) * (n - 1), k * n * (r - 1)
-    ms_a, ms_p, ms_ap, ms_e = ss_a / df_a, ss_p / df_p, ss_ap / df_ap, ss_e / df_e
+    t = _TwoWayAnova.of(x)
+    rows, pooled = _anova_table(t, alpha_interaction)
+    sd, var = _variance_components(t, pooled)
+    tv2 = var["grr"] + var["pv"]
+    tv = math.sqrt(tv2)
+    pct_tv = {key: (100.0 * val / tv if tv > 0 else 0.0) for key, val in sd.items()}
+    pct_c = {key: (100.0 * val / tv2 if tv2 > 0 else 0.0) for key, val in var.items()}
+    pct_tol = None
+    if tolerance is not None:
+        if not (tolerance > 0 and math.isfinite(tolerance)):
+            raise ValueError("the tolerance width must be a positive number")
+        pct_tol = {key: 100.0 * 6.0 * val / tolerance for key, val in sd.items()}
+    ndc = int(math.floor(NDC_FACTOR * sd["pv"] / sd["grr"])) if sd["grr"] > 0 else 0
+    g_pct = pct_tv["grr"]
+    acceptance = "acceptable" if g_pct < GRR_ACCEPT_PCT else "marginal" if g_pct <= GRR_MARGINAL_PCT else "unacceptable"
+    return GrrAnova(k, n, r, rows, pooled, sd["ev"], sd["av"], sd["interaction"], sd["grr"], sd["pv"], tv,
+                    pct_tv, pct_c, pct_tol, ndc, acceptance)
+
+
+def _anova_table(t: _TwoWayAnova, alpha_interaction: float) -> tuple[tuple[dict, ...], bool]:
+    """The ANOVA table's rows and whether the interaction is pooled into the error
+    (not significant at ``alpha_interaction``).
+
+    Appraiser and part effects are tested against the interaction, as in the AIAG
+    manual's ANOVA table (appraiser and part random, crossed); the pooling only changes
+    the variance components."""
+    df_a, df_p, df_ap, df_e = t.dfs
+    ms_a, ms_p, ms_ap, ms_e = t.mean_squares
     f_ap = ms_ap / ms_e if ms_e > 0 else math.inf
     p_ap = float(stats.f.sf(f_ap, df_ap, df_e)) if ms_e > 0 else 0.0
     pooled = p_ap >= alpha_interaction
-    if pooled:
-        ms_err, df_err = (ss_ap + ss_e) / (df_ap + df_e), df_ap + df_e
-    else:
-        ms_err, df_err = ms_e, df_e
-    # Appraiser and part effects are tested against the interaction, as in the AIAG
-    # manual's ANOVA table (appraiser and part random, crossed); the pooling above only
-    # changes the variance components.
 
     def fp(ms, dfn):
         if ms_ap <= 0:
@@ -162,35 +214,31 @@ def grr_anova(x, tolerance: float | None = None, alpha_interaction: float = ALPH
     f_a, p_a = fp(ms_a, df_a)
     f_p, p_p = fp(ms_p, df_p)
     rows = [
-        {"source": "appraiser", "df": df_a, "ss": ss_a, "ms": ms_a, "f": f_a, "p": p_a},
-        {"source": "part", "df": df_p, "ss": ss_p, "ms": ms_p, "f": f_p, "p": p_p},
-        {"source": "appraiser_x_part", "df": df_ap, "ss": ss_ap, "ms": ms_ap, "f": f_ap, "p": p_ap},
-        {"source": "repeatability", "df": df_e, "ss": ss_e, "ms": ms_e, "f": None, "p": None},
+        {"source": "appraiser", "df": df_a, "ss": t.ss_a, "ms": ms_a, "f": f_a, "p": p_a},
+        {"source": "part", "df": df_p, "ss": t.ss_p, "ms": ms_p, "f": f_p, "p": p_p},
+        {"source": "appraiser_x_part", "df": df_ap, "ss": t.ss_ap, "ms": ms_ap, "f": f_ap, "p": p_ap},
+        {"source": "repeatability", "df": df_e, "ss": t.ss_e, "ms": ms_e, "f": None, "p": None},
     ]
     if pooled:
-        rows.append({"source": "pooled_error", "df": df_err, "ss": ss_ap + ss_e, "ms": ms_err, "f": None, "p": None})
-    rows.append({"source": "total", "df": k * n * r - 1, "ss": float(((x - g) ** 2).sum()), "ms": None, "f": None, "p": None})
+        ms_err, df_err = (t.ss_ap + t.ss_e) / (df_ap + df_e), df_ap + df_e
+        rows.append({"source": "pooled_error", "df": df_err, "ss": t.ss_ap + t.ss_e, "ms": ms_err, "f": None,
+                     "p": None})
+    rows.append({"source": "total", "df": t.k * t.n * t.r - 1, "ss": t.ss_total, "ms": None, "f": None, "p": None})
+    return tuple(rows), pooled
 
+
+def _variance_components(t: _TwoWayAnova, pooled: bool) -> tuple[dict[str, float], dict[str, float]]:
+    """The variance components (module docstring; negative estimates set to 0) as
+    standard deviations and as variances, keyed ev, av, interaction, grr, pv."""
+    _, _, df_ap, df_e = t.dfs
+    ms_a, ms_p, ms_ap, ms_e = t.mean_squares
+    ms_err = (t.ss_ap + t.ss_e) / (df_ap + df_e) if pooled else ms_e
     ev2 = ms_err
-    int2 = 0.0 if pooled else max(0.0, (ms_ap - ms_e) / r)
+    int2 = 0.0 if pooled else max(0.0, (ms_ap - ms_e) / t.r)
     denom = ms_err if pooled else ms_ap
-    av2 = max(0.0, (ms_a - denom) / (n * r))
-    pv2 = max(0.0, (ms_p - denom) / (k * r))
+    av2 = max(0.0, (ms_a - denom) / (t.n * t.r))
+    pv2 = max(0.0, (ms_p - denom) / (t.k * t.r))
     grr2 = ev2 + av2 + int2
-    tv2 = grr2 + pv2
-    sd = {"ev": math.sqrt(ev2), "av": math.sqrt(av2), "interaction": math.sqrt(int2),
-          "grr": math.sqrt(grr2), "pv": math.sqrt(pv2)}
-    tv = math.sqrt(tv2)
-    pct_tv = {key: (100.0 * val / tv if tv > 0 else 0.0) for key, val in sd.items()}
     var = {"ev": ev2, "av": av2, "interaction": int2, "grr": grr2, "pv": pv2}
-    pct_c = {key: (100.0 * val / tv2 if tv2 > 0 else 0.0) for key, val in var.items()}
-    pct_tol = None
-    if tolerance is not None:
-        if not (tolerance > 0 and math.isfinite(tolerance)):
-            raise ValueError("the tolerance width must be a positive number")
-        pct_tol = {key: 100.0 * 6.0 * val / tolerance for key, val in sd.items()}
-    ndc = int(math.floor(NDC_FACTOR * sd["pv"] / sd["grr"])) if sd["grr"] > 0 else 0
-    g_pct = pct_tv["grr"]
-    acceptance = "acceptable" if g_pct < GRR_ACCEPT_PCT else "marginal" if g_pct <= GRR_MARGINAL_PCT else "unacceptable"
-    return GrrAnova(k, n, r, tuple(rows), pooled, sd["ev"], sd["av"], sd["interaction"], sd["grr"], sd["pv"], tv,
-                    pct_tv, pct_c, pct_tol, ndc, acceptance)
+    sd = {key: math.sqrt(v) for key, v in var.items()}
+    return sd, var
