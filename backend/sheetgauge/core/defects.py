@@ -124,29 +124,19 @@ def describe_defects(
     caller's contour indices.
     """
     xy = np.asarray(xy, dtype=np.float64)
-    n = len(xy)
     if not runs:
         return ()
     mm = xy_px is not None
     P_px = np.asarray(xy_px, dtype=np.float64) if mm else xy
     r_px = np.asarray(res_px, dtype=np.float64) if mm else np.asarray(res, dtype=np.float64)
     res = np.asarray(res, dtype=np.float64)
-    # every run at once: its point of largest |r| (reduceat over the concatenated runs)
-    lens = np.array([len(r) for r in runs])
-    flat = np.concatenate(runs)
-    starts = np.concatenate([[0], np.cumsum(lens)[:-1]])
-    a_res = np.abs(res[flat])
-    peak = np.maximum.reduceat(a_res, starts)
-    pos = np.flatnonzero(a_res == np.repeat(peak, lens))
-    first = pos[np.searchsorted(pos, starts)]  # the first maximum of each run
-    k = flat[first]
-    depth = a_res[first]
-    a = (flat[starts] - 1) % n  # the inliers either side
-    b = (flat[starts + lens - 1] + 1) % n
+    flat, starts, lens, k, depth = _run_peaks(runs, res)
+    # the footprint: from the inlier before the run to the one after it
+    a = (flat[starts] - 1) % len(xy)
+    b = (flat[starts + lens - 1] + 1) % len(xy)
     foot = np.hypot(*(xy[b] - xy[a]).T)
     foot_px = np.hypot(*(P_px[b] - P_px[a]).T)
-    protrudes = res[k] < 0 if hole else res[k] > 0
-    kind = np.where(protrudes, np.where(depth >= SPECK_ASPECT * foot, "speck", "burr"), "nick")
+    kind = _defect_kinds(res[k], depth, foot, hole)
     if center_px is None:
         ang = [None] * len(runs)
     else:
@@ -155,9 +145,8 @@ def describe_defects(
     if index_map is not None:
         ends = np.asarray(index_map)[ends]
     dpx = np.abs(r_px[k])
-    out = []
-    for j in range(len(runs)):
-        out.append(EdgeDefect(
+    return tuple(
+        EdgeDefect(
             kind=str(kind[j]),
             angle_deg=ang[j],
             position_px=(float(P_px[k[j], 0]), float(P_px[k[j], 1])),
@@ -168,5 +157,28 @@ def describe_defects(
             position_mm=(float(xy[k[j], 0]), float(xy[k[j], 1])) if mm else None,
             depth_mm=float(depth[j]) if mm else None,
             length_mm=float(foot[j]) if mm else None,
-        ))
-    return tuple(out)
+        )
+        for j in range(len(runs))
+    )
+
+
+def _run_peaks(runs: list[np.ndarray], res: np.ndarray):
+    """Every run at once (``reduceat`` over the concatenated runs): ``(flat, starts,
+    lens, k, depth)``, the runs' indices end to end, where each run starts in them and
+    how long it is, the index of its first point of largest ``|res|`` and that ``|res|``."""
+    lens = np.array([len(r) for r in runs])
+    flat = np.concatenate(runs)
+    starts = np.concatenate([[0], np.cumsum(lens)[:-1]])
+    a_res = np.abs(res[flat])
+    peak = np.maximum.reduceat(a_res, starts)
+    pos = np.flatnonzero(a_res == np.repeat(peak, lens))
+    first = pos[np.searchsorted(pos, starts)]  # the first maximum of each run
+    return flat, starts, lens, flat[first], a_res[first]
+
+
+def _defect_kinds(peak_res: np.ndarray, depth: np.ndarray, foot: np.ndarray, hole: bool) -> np.ndarray:
+    """``burr`` (material beyond the edge), ``speck`` (a burr at least ``SPECK_ASPECT``
+    times as deep as its footprint is long: dust on the glass) or ``nick`` (material
+    missing), from the sign of each run's peak residual."""
+    protrudes = peak_res < 0 if hole else peak_res > 0
+    return np.where(protrudes, np.where(depth >= SPECK_ASPECT * foot, "speck", "burr"), "nick")
