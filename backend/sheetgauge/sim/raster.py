@@ -187,6 +187,10 @@ def _box_kernel(u: np.ndarray, sigma: float) -> np.ndarray:
     return ndtr((u + 0.5) / sigma) - ndtr((u - 0.5) / sigma)
 
 
+# the kernel G_σ ⊗ box is taken as zero beyond this many σ (plus the half pixel)
+_KERNEL_REACH_SIGMAS = 5.0
+
+
 def blurred_coverage(
     polygons: Iterable[np.ndarray], shape: tuple[int, int], sigma: float, chunk: int = 8192
 ) -> np.ndarray:
@@ -199,59 +203,74 @@ def blurred_coverage(
         raise ValueError("blurred_coverage needs sigma >= 0.3 px; use polygon_coverage for sharper images")
     H, W = int(shape[0]), int(shape[1])
     a, b = _segments(polygons)
-    R = int(math.ceil(5.0 * sigma + 0.5))
+    R = int(math.ceil(_KERNEL_REACH_SIGMAS * sigma + 0.5))
     if len(a) == 0:
         return np.zeros((H, W))
+    xn, yn, wn = _boundary_nodes(a, b, H, W, R)
+    stride = W + 1
+    acc = np.zeros(H * stride)
+    for s0 in range(0, len(xn), chunk):
+        _accumulate_nodes(acc, xn[s0 : s0 + chunk], yn[s0 : s0 + chunk], wn[s0 : s0 + chunk], H, W, R, sigma)
+    cov = np.cumsum(acc.reshape(H, stride)[:, :W], axis=1)
+    np.negative(cov, out=cov)
+    return cov
+
+
+def _boundary_nodes(a: np.ndarray, b: np.ndarray, H: int, W: int, R: int):
+    """Gauss-Legendre nodes ``(x, y, weight = w_q dy)`` of the boundary segments
+    ``a -> b`` that can reach the image (within ``R`` px) and are not horizontal, cut
+    into pieces of at most ``_PIECE_PX``; in row order, so that each chunk of nodes
+    touches one band of rows."""
     keep = ~(((a[:, 1] < -R) & (b[:, 1] < -R)) | ((a[:, 1] > H + R) & (b[:, 1] > H + R)))
     keep &= ~((a[:, 0] > W + R) & (b[:, 0] > W + R))
     keep &= np.abs(b[:, 1] - a[:, 1]) > 0
     a, b = a[keep], b[keep]
     a, b = _subdivide(a, b, _PIECE_PX)
     d = b - a
-    # Gauss-Legendre nodes of every piece; weight = w_q * dy
     xn = (a[:, None, 0] + _GL_T[None, :] * d[:, None, 0]).ravel()
     yn = (a[:, None, 1] + _GL_T[None, :] * d[:, None, 1]).ravel()
     wn = (_GL_W[None, :] * d[:, None, 1]).ravel()
-    # process nodes in row order so that each chunk touches one band of rows
     order = np.argsort(yn, kind="stable")
-    xn, yn, wn = xn[order], yn[order], wn[order]
+    return xn[order], yn[order], wn[order]
+
+
+def _accumulate_nodes(acc: np.ndarray, x: np.ndarray, y: np.ndarray, w: np.ndarray, H: int, W: int, R: int,
+                      sigma: float) -> None:
+    """Add the nodes' separable kernel ``k(row − y) · ΔS(col − x)`` to ``acc`` (rows of
+    ``W + 1`` cells, the row's running sum still to be taken): ``k`` the blurred box
+    across rows, ``S`` the blurred, box-integrated step along them, differenced so that
+    the cumulative sum along each row rebuilds it."""
     stride = W + 1
-    acc = np.zeros(H * stride)
     roff = np.arange(-R, R + 1)
     coff = np.arange(-R, R + 2)
     redge = np.arange(-R, R + 2) - 0.5  # edges of the row window
     cedge = np.arange(-R, R + 3) - 0.5  # edges of the column window
-    for s0 in range(0, len(xn), chunk):
-        x, y, w = xn[s0 : s0 + chunk], yn[s0 : s0 + chunk], wn[s0 : s0 + chunk]
-        cy = np.rint(y).astype(np.int64)
-        cx = np.floor(x).astype(np.int64)
-        rows = cy[:, None] + roff[None, :]  # (n, 2R+1)
-        # k(row - y) = Phi(e_{i+1}) - Phi(e_i) on the shared pixel edges e = row - y -+ 1/2
-        Pe = ndtr((cy[:, None] + redge[None, :] - y[:, None]) / sigma)
-        ky = (Pe[:, 1:] - Pe[:, :-1]) * w[:, None]
-        ky[(rows < 0) | (rows >= H)] = 0.0
-        cols = cx[:, None] + coff[None, :]  # (n, 2R+2)
-        # S(col - x) = F(e_{j+1}) - F(e_j) on the shared edges e = col - x -+ 1/2
-        z = (cx[:, None] + cedge[None, :] - x[:, None]) / sigma
-        Fe = z * ndtr(z)
-        Fe += np.exp(-0.5 * z * z) * _INV_SQRT_2PI
-        Sx = Fe[:, 1:] - Fe[:, :-1]
-        Sx *= sigma
-        D = np.empty_like(Sx)
-        D[:, 0] = Sx[:, 0]
-        D[:, 1:] = Sx[:, 1:] - Sx[:, :-1]
-        # columns left of the image fold into column 0 (the row's running sum starts
-        # there); columns right of it go to the dropped sink column W
-        colc = np.clip(cols, 0, W)
-        rowc = np.clip(rows, 0, H - 1)
-        r_lo, r_hi = int(rowc.min()), int(rowc.max())
-        idx = ((rowc - r_lo)[:, :, None] * stride + colc[:, None, :]).ravel()
-        val = (ky[:, :, None] * D[:, None, :]).ravel()
-        band = (r_hi - r_lo + 1) * stride
-        acc[r_lo * stride : r_lo * stride + band] += np.bincount(idx, weights=val, minlength=band)
-    cov = np.cumsum(acc.reshape(H, stride)[:, :W], axis=1)
-    np.negative(cov, out=cov)
-    return cov
+    cy = np.rint(y).astype(np.int64)
+    cx = np.floor(x).astype(np.int64)
+    rows = cy[:, None] + roff[None, :]  # (n, 2R+1)
+    # k(row - y) = Phi(e_{i+1}) - Phi(e_i) on the shared pixel edges e = row - y -+ 1/2
+    Pe = ndtr((cy[:, None] + redge[None, :] - y[:, None]) / sigma)
+    ky = (Pe[:, 1:] - Pe[:, :-1]) * w[:, None]
+    ky[(rows < 0) | (rows >= H)] = 0.0
+    cols = cx[:, None] + coff[None, :]  # (n, 2R+2)
+    # S(col - x) = F(e_{j+1}) - F(e_j) on the shared edges e = col - x -+ 1/2
+    z = (cx[:, None] + cedge[None, :] - x[:, None]) / sigma
+    Fe = z * ndtr(z)
+    Fe += np.exp(-0.5 * z * z) * _INV_SQRT_2PI
+    Sx = Fe[:, 1:] - Fe[:, :-1]
+    Sx *= sigma
+    D = np.empty_like(Sx)
+    D[:, 0] = Sx[:, 0]
+    D[:, 1:] = Sx[:, 1:] - Sx[:, :-1]
+    # columns left of the image fold into column 0 (the row's running sum starts
+    # there); columns right of it go to the dropped sink column W
+    colc = np.clip(cols, 0, W)
+    rowc = np.clip(rows, 0, H - 1)
+    r_lo, r_hi = int(rowc.min()), int(rowc.max())
+    idx = ((rowc - r_lo)[:, :, None] * stride + colc[:, None, :]).ravel()
+    val = (ky[:, :, None] * D[:, None, :]).ravel()
+    band = (r_hi - r_lo + 1) * stride
+    acc[r_lo * stride : r_lo * stride + band] += np.bincount(idx, weights=val, minlength=band)
 
 
 def psf_coverage(polygons: Iterable[np.ndarray], shape: tuple[int, int], sigma_px: float, sign: float = 1.0) -> np.ndarray:
