@@ -284,45 +284,52 @@ def _hole_light_3d(hole, nadir: np.ndarray, T: float, H: float, step_mm: float, 
         return P, np.full(len(P), T)
     if not in_b.any() or not in_t.any():
         return None
-
-    n_s = len(P)
-
-    def crossing(j: int, f) -> np.ndarray:
-        """The sign change of ``f`` on the true curve between samples ``j`` and ``j + 1``
-        (cyclic), by bisection on the primitive that carries sample ``j``."""
-        k = (j + 1) % n_s
-        prim = contour.primitives[idx[j]]
-        t0 = ts[j]
-        t1 = ts[k] if (k != 0 and idx[k] == idx[j]) else 1.0
-        lo, hi = t0, t1
-        s0 = f(prim.points(np.array([lo])))[0] < 0
-        for _ in range(5):  # 5 rounds of 32-fold subdivision: 3e-8 of the sample spacing
-            tt = np.linspace(lo, hi, 33)
-            flip = np.flatnonzero((f(prim.points(tt)) < 0) != s0)
-            if len(flip) == 0:
-                break
-            k = int(flip[0])
-            lo, hi = tt[k - 1], tt[k]
-        return prim.points(np.array([0.5 * (lo + hi)]))[0]
-
-    def run(mask: np.ndarray) -> tuple[np.ndarray, int, int]:
-        """Indices of the cyclic run of True, and the neighbours before and after it."""
-        n = len(mask)
-        first_true = np.flatnonzero(mask & ~np.roll(mask, 1))
-        if len(first_true) != 1:
-            raise ValueError("hole light region is not a single arc (non-convex hole?)")
-        s0 = int(first_true[0])
-        m = int(np.argmin(np.roll(mask, -s0)))  # run length
-        ids = (s0 + np.arange(m)) % n
-        return ids, (s0 - 1) % n, (s0 + m) % n
-
-    rb, b_before, b_after = run(in_b)
-    rt, t_before, t_after = run(in_t)
-    x1 = crossing(b_before, f_bot)  # where the lower-edge run begins
-    x2 = crossing(rb[-1], f_bot)  # ... and ends
+    rb, b_before, _ = _cyclic_run(in_b)
+    rt, _, _ = _cyclic_run(in_t)
+    x1 = _crossing(contour, idx, ts, b_before, f_bot)  # where the lower-edge run begins
+    x2 = _crossing(contour, idx, ts, rb[-1], f_bot)  # ... and ends
     xy = np.concatenate([x1[None], P[rb], x2[None], P[rt]])
     hh = np.concatenate([[0.0], np.zeros(len(rb)), [0.0], np.full(len(rt), T)])
     return xy, hh
+
+
+# a crossing between two samples is bisected in rounds of this many sub-intervals:
+# 5 rounds of 32 locate it to 3e-8 of the sample spacing
+_CROSSING_ROUNDS = 5
+_CROSSING_SPLIT = 32
+
+
+def _crossing(contour: Contour, idx: np.ndarray, ts: np.ndarray, j: int, f) -> np.ndarray:
+    """The sign change of ``f`` on the true curve between samples ``j`` and ``j + 1``
+    (cyclic; samples from :func:`_sample_with_params`), by bisection on the primitive
+    that carries sample ``j``."""
+    n_s = len(idx)
+    k = (j + 1) % n_s
+    prim = contour.primitives[idx[j]]
+    t0 = ts[j]
+    t1 = ts[k] if (k != 0 and idx[k] == idx[j]) else 1.0
+    lo, hi = t0, t1
+    s0 = f(prim.points(np.array([lo])))[0] < 0
+    for _ in range(_CROSSING_ROUNDS):
+        tt = np.linspace(lo, hi, _CROSSING_SPLIT + 1)
+        flip = np.flatnonzero((f(prim.points(tt)) < 0) != s0)
+        if len(flip) == 0:
+            break
+        k = int(flip[0])
+        lo, hi = tt[k - 1], tt[k]
+    return prim.points(np.array([0.5 * (lo + hi)]))[0]
+
+
+def _cyclic_run(mask: np.ndarray) -> tuple[np.ndarray, int, int]:
+    """Indices of the cyclic run of True, and the neighbours before and after it."""
+    n = len(mask)
+    first_true = np.flatnonzero(mask & ~np.roll(mask, 1))
+    if len(first_true) != 1:
+        raise ValueError("hole light region is not a single arc (non-convex hole?)")
+    s0 = int(first_true[0])
+    m = int(np.argmin(np.roll(mask, -s0)))  # run length
+    ids = (s0 + np.arange(m)) % n
+    return ids, (s0 - 1) % n, (s0 + m) % n
 
 
 def _layer(polys: list[np.ndarray], shape: tuple[int, int], sign: float, sigma_px: float,
