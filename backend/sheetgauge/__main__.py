@@ -136,24 +136,16 @@ def cmd_create_user(args) -> int:
     return 0
 
 
-def cmd_run(_args) -> int:
-    import logging
+def _startup_keys(settings):
+    """At startup: how many user accounts there are, and the admin key's state: the new
+    key made now (the first start, or after the old one was lost) or the prefix of the
+    one kept from before (both None when SHEETGAUGE_ADMIN_KEY sets it)."""
+    from sqlalchemy import func, select
 
-    import uvicorn
-
-    from sheetgauge.api.app import create_app
     from sheetgauge.store import audit
     from sheetgauge.store.db import make_engine, make_sessionmaker, session_scope
     from sheetgauge.store.keys import live_bootstrap_key, rotate_bootstrap_key
     from sheetgauge.store.people import User
-
-    settings = _settings()
-    logging.basicConfig(level=settings.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    logging.getLogger("alembic").setLevel(logging.WARNING)  # the migrate line below says it
-    print(f"SheetGauge {__version__}", flush=True)
-    print(f"data folder: {settings.data_dir.resolve()}", flush=True)
-    _migrate(settings)
-    from sqlalchemy import func, select
 
     engine = make_engine(settings.resolved_database_url)
     with session_scope(make_sessionmaker(engine)) as s:
@@ -168,6 +160,11 @@ def cmd_run(_args) -> int:
             )
         kept_prefix = kept.prefix if kept is not None else None
     engine.dispose()
+    return users, new, kept_prefix
+
+
+def _key_lines(settings, users: int, new, kept_prefix: str | None) -> str:
+    """What the startup banner says about the admin key and the first user account."""
     if settings.admin_key:
         key_line = "admin API key: the value of SHEETGAUGE_ADMIN_KEY"
     elif new is not None:
@@ -187,6 +184,24 @@ def cmd_run(_args) -> int:
             "  python -m sheetgauge create-user --username NAME --role admin\n"
             "  (or sign in with the admin API key and add people under Admin)"
         )
+    return key_line
+
+
+def cmd_run(_args) -> int:
+    import logging
+
+    import uvicorn
+
+    from sheetgauge.api.app import create_app
+    from sheetgauge.api.serverproto import protocol_class
+
+    settings = _settings()
+    logging.basicConfig(level=settings.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    logging.getLogger("alembic").setLevel(logging.WARNING)  # the migrate line below says it
+    print(f"SheetGauge {__version__}", flush=True)
+    print(f"data folder: {settings.data_dir.resolve()}", flush=True)
+    _migrate(settings)
+    key_line = _key_lines(settings, *_startup_keys(settings))
     jobs = (f"workers: {settings.workers}" if settings.job_queue == "local"
             else "jobs: fleet (procrastinate on the database; run them with python -m sheetgauge worker)")
     print(f"camera: {settings.camera_backend}, laser: {settings.laser_backend}, {jobs}", flush=True)
@@ -198,8 +213,6 @@ def cmd_run(_args) -> int:
     host = settings.host
     shown_host = f"[{host}]" if ":" in host else host
     print(f"SheetGauge is at http://{shown_host}:{settings.port}/  (API docs: /docs)", flush=True)
-    from sheetgauge.api.serverproto import protocol_class
-
     uvicorn.run(
         app, host=host, port=settings.port, log_level=settings.log_level, timeout_graceful_shutdown=10,
         timeout_keep_alive=settings.timeout_keep_alive_s, http=protocol_class(settings.header_timeout_s),
