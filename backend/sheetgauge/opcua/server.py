@@ -97,6 +97,53 @@ class _KeyUsers:
             return User(role=UserRole.User, name=rec.name)
 
 
+_RESULT_STRINGS = ("MeasurementId", "Status", "Verdict", "PartName", "PartId", "SerialNumber", "FinishedAt", "Units")
+
+
+class _StationTree:
+    """The ``Stations`` folder's objects, made when a station is first seen (this
+    server's own station also carries the StartCapture method)."""
+
+    def __init__(self, folder, idx: int, own: str, capture):
+        self.folder = folder
+        self.idx = idx
+        self.own = own
+        self.capture = capture
+        self.nodes: dict[str, dict[str, Any]] = {}
+
+    async def node(self, name: str) -> dict[str, Any]:
+        """``{variable name: node}`` of station ``name``'s object, made if need be."""
+        from asyncua import ua
+        from asyncua.common.methods import uamethod
+
+        if name in self.nodes:
+            return self.nodes[name]
+        idx = self.idx
+        base = f"Stations/{name}"
+        obj = await self.folder.add_object(ua.NodeId(base, idx), ua.QualifiedName(name, idx))
+        n: dict[str, Any] = {
+            "State": await obj.add_variable(ua.NodeId(f"{base}/State", idx), ua.QualifiedName("State", idx),
+                                            "idle" if name == self.own else "remote", ua.VariantType.String),
+            "LastError": await obj.add_variable(ua.NodeId(f"{base}/LastError", idx),
+                                                ua.QualifiedName("LastError", idx), "", ua.VariantType.String),
+        }
+        res = await obj.add_object(ua.NodeId(f"{base}/LastResult", idx), ua.QualifiedName("LastResult", idx))
+        for key in _RESULT_STRINGS:
+            n[key] = await res.add_variable(ua.NodeId(f"{base}/LastResult/{key}", idx), ua.QualifiedName(key, idx),
+                                            "", ua.VariantType.String)
+        for key, vt in (("DimensionNames", ua.VariantType.String), ("DimensionValues", ua.VariantType.Double),
+                        ("DimensionStates", ua.VariantType.String)):
+            n[key] = await res.add_variable(ua.NodeId(f"{base}/LastResult/{key}", idx), ua.QualifiedName(key, idx),
+                                            ua.Variant([], vt))
+        if name == self.own:
+            await obj.add_method(
+                ua.NodeId(f"{base}/StartCapture", idx), ua.QualifiedName("StartCapture", idx), uamethod(self.capture),
+                [ua.VariantType.String, ua.VariantType.String, ua.VariantType.String, ua.VariantType.Double],
+                [ua.VariantType.String, ua.VariantType.String, ua.VariantType.String])
+        self.nodes[name] = n
+        return n
+
+
 class OpcUaAdapter:
     """The OPC UA server in a thread with its own event loop (the app's loop stays free)."""
 
@@ -136,7 +183,6 @@ class OpcUaAdapter:
 
     async def _main(self) -> None:
         from asyncua import Server, ua
-        from asyncua.common.methods import uamethod
 
         server = Server(user_manager=_KeyUsers(self.state))
         await server.init()
@@ -146,58 +192,36 @@ class OpcUaAdapter:
         idx = await server.register_namespace(NAMESPACE)
         root = await server.nodes.objects.add_object(ua.NodeId("SheetGauge", idx), ua.QualifiedName("SheetGauge", idx))
         stations = await root.add_folder(ua.NodeId("Stations", idx), ua.QualifiedName("Stations", idx))
-        own = self.state.settings.station_name
-        nodes: dict[str, dict[str, Any]] = {}
-
-        async def station_node(name: str) -> dict[str, Any]:
-            if name in nodes:
-                return nodes[name]
-            base = f"Stations/{name}"
-            obj = await stations.add_object(ua.NodeId(base, idx), ua.QualifiedName(name, idx))
-            n: dict[str, Any] = {
-                "State": await obj.add_variable(ua.NodeId(f"{base}/State", idx), ua.QualifiedName("State", idx),
-                                                "idle" if name == own else "remote", ua.VariantType.String),
-                "LastError": await obj.add_variable(ua.NodeId(f"{base}/LastError", idx),
-                                                    ua.QualifiedName("LastError", idx), "", ua.VariantType.String),
-            }
-            res = await obj.add_object(ua.NodeId(f"{base}/LastResult", idx), ua.QualifiedName("LastResult", idx))
-            for key in ("MeasurementId", "Status", "Verdict", "PartName", "PartId", "SerialNumber", "FinishedAt", "Units"):
-                n[key] = await res.add_variable(ua.NodeId(f"{base}/LastResult/{key}", idx), ua.QualifiedName(key, idx),
-                                                "", ua.VariantType.String)
-            for key, vt in (("DimensionNames", ua.VariantType.String), ("DimensionValues", ua.VariantType.Double),
-                            ("DimensionStates", ua.VariantType.String)):
-                n[key] = await res.add_variable(ua.NodeId(f"{base}/LastResult/{key}", idx), ua.QualifiedName(key, idx),
-                                                ua.Variant([], vt))
-            if name == own:
-                await obj.add_method(
-                    ua.NodeId(f"{base}/StartCapture", idx), ua.QualifiedName("StartCapture", idx), uamethod(self._capture),
-                    [ua.VariantType.String, ua.VariantType.String, ua.VariantType.String, ua.VariantType.Double],
-                    [ua.VariantType.String, ua.VariantType.String, ua.VariantType.String])
-            nodes[name] = n
-            return n
-
-        await station_node(own)
+        tree = _StationTree(stations, idx, self.state.settings.station_name, self._capture)
+        await tree.node(tree.own)
         async with server:
             self._ready.set()
             while not self._stop.is_set():
                 try:
-                    results = await asyncio.to_thread(last_results, self.state.sessions)
-                    for name, values in results.items():
-                        if name not in nodes and len(nodes) >= MAX_STATIONS:
-                            continue
-                        n = await station_node(name)
-                        for key, value in values.items():
-                            vt = ua.VariantType.Double if key == "DimensionValues" else ua.VariantType.String
-                            await n[key].write_value(ua.Variant(value, vt))
-                    own_status = results.get(own, {}).get("Status")
-                    state = self.station_state
-                    if state == "idle" and own_status in ("queued", "running"):
-                        state = "measuring"
-                    await nodes[own]["State"].write_value(ua.Variant(state, ua.VariantType.String))
-                    await nodes[own]["LastError"].write_value(ua.Variant(self.last_error, ua.VariantType.String))
+                    await self._refresh(tree)
                 except Exception:  # the database may be briefly unavailable: keep serving the last values
                     log.exception("OPC UA refresh failed")
                 await asyncio.sleep(REFRESH_S)
+
+    async def _refresh(self, tree: _StationTree) -> None:
+        """Write every station's last result from the database, and this station's state."""
+        from asyncua import ua
+
+        results = await asyncio.to_thread(last_results, self.state.sessions)
+        for name, values in results.items():
+            if name not in tree.nodes and len(tree.nodes) >= MAX_STATIONS:
+                continue
+            n = await tree.node(name)
+            for key, value in values.items():
+                vt = ua.VariantType.Double if key == "DimensionValues" else ua.VariantType.String
+                await n[key].write_value(ua.Variant(value, vt))
+        own = tree.nodes[tree.own]
+        own_status = results.get(tree.own, {}).get("Status")
+        state = self.station_state
+        if state == "idle" and own_status in ("queued", "running"):
+            state = "measuring"
+        await own["State"].write_value(ua.Variant(state, ua.VariantType.String))
+        await own["LastError"].write_value(ua.Variant(self.last_error, ua.VariantType.String))
 
     async def _capture(self, parent, part_id: str, serial: str, calibration_id: str, thickness_mm: float):
         """StartCapture: the same service function as POST /captures."""
