@@ -68,45 +68,11 @@ def create_app(settings: Settings | None = None, *, run_jobs: bool = True, migra
         upgrade(engine)
     state = AppState(settings, engine, make_sessionmaker(engine), ImageStore(settings.images_dir))
     modules = [importlib.import_module(f"sheetgauge.api.routers.{name}") for name in ROUTERS]
-
-    @asynccontextmanager
-    async def lifespan(_app: FastAPI):
-        if run_jobs:
-            from sheetgauge.jobs.queue import make_job_queue
-
-            state.runner = make_job_queue(settings, state.sessions)
-            await run_in_threadpool(state.runner.start)
-        for module in modules:
-            # a router may start a background service (webhook deliveries, the OPC UA server)
-            start = getattr(module, "on_app_startup", None)
-            if start is not None:
-                await run_in_threadpool(start, _app)
-        if settings.workers > 0:
-            # FastAPI builds /openapi.json on its first request, on the event loop (a
-            # second or more for the typed records, blocking every request meanwhile):
-            # a serving app builds it before it answers, off the loop
-            await run_in_threadpool(_app.openapi)
-        try:
-            yield
-        finally:
-            for module in modules:
-                # a router may own resources (the devices router: the station's devices)
-                hook = getattr(module, "on_app_shutdown", None) or getattr(module, "close_station", None)
-                if hook is not None:
-                    try:
-                        await run_in_threadpool(hook, _app)
-                    except Exception:
-                        log.exception("shutdown hook of %s failed", module.__name__)
-            if state.runner is not None:
-                await run_in_threadpool(state.runner.stop)
-                state.runner = None
-            engine.dispose()
-
     app = FastAPI(
         title="SheetGauge",
         version=__version__,
         description=DESCRIPTION,
-        lifespan=lifespan,
+        lifespan=_lifespan(state, modules, run_jobs),
         docs_url=None,  # self-hosted assets instead of a CDN: api/docs.py
         redoc_url=None,
     )
@@ -122,3 +88,51 @@ def create_app(settings: Settings | None = None, *, run_jobs: bool = True, migra
     # auth, then headers, then sizes, before any route reads the body (api/guard.py)
     app.add_middleware(RequestGuard, routes=[r for module in modules for r in module.router.routes])
     return app
+
+
+def _lifespan(state: AppState, modules: list, run_jobs: bool):
+    """The app's lifespan: the job queue (with ``run_jobs``) and the routers' own
+    background services start with it; they, the queue and the engine stop after it."""
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        await _start(app, state, modules, run_jobs)
+        try:
+            yield
+        finally:
+            await _stop(app, state, modules)
+
+    return lifespan
+
+
+async def _start(app: FastAPI, state: AppState, modules: list, run_jobs: bool) -> None:
+    if run_jobs:
+        from sheetgauge.jobs.queue import make_job_queue
+
+        state.runner = make_job_queue(state.settings, state.sessions)
+        await run_in_threadpool(state.runner.start)
+    for module in modules:
+        # a router may start a background service (webhook deliveries, the OPC UA server)
+        start = getattr(module, "on_app_startup", None)
+        if start is not None:
+            await run_in_threadpool(start, app)
+    if state.settings.workers > 0:
+        # FastAPI builds /openapi.json on its first request, on the event loop (a
+        # second or more for the typed records, blocking every request meanwhile):
+        # a serving app builds it before it answers, off the loop
+        await run_in_threadpool(app.openapi)
+
+
+async def _stop(app: FastAPI, state: AppState, modules: list) -> None:
+    for module in modules:
+        # a router may own resources (the devices router: the station's devices)
+        hook = getattr(module, "on_app_shutdown", None) or getattr(module, "close_station", None)
+        if hook is not None:
+            try:
+                await run_in_threadpool(hook, app)
+            except Exception:
+                log.exception("shutdown hook of %s failed", module.__name__)
+    if state.runner is not None:
+        await run_in_threadpool(state.runner.stop)
+        state.runner = None
+    state.engine.dispose()
