@@ -190,12 +190,12 @@ def _key_lines(settings, users: int, new, kept_prefix: str | None) -> str:
 def cmd_run(_args) -> int:
     import logging
 
+    settings = _settings()  # before the app's imports (seconds): invalid settings stop at once
     import uvicorn
 
     from sheetgauge.api.app import create_app
     from sheetgauge.api.serverproto import protocol_class
 
-    settings = _settings()
     logging.basicConfig(level=settings.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
     logging.getLogger("alembic").setLevel(logging.WARNING)  # the migrate line below says it
     print(f"SheetGauge {__version__}", flush=True)
