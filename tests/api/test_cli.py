@@ -19,7 +19,7 @@ def sheetgauge(*args, env):
                           capture_output=True, text=True, timeout=120)
 
 
-def test_migrate_then_create_key_gives_a_working_key(tmp_path, live_server_factory):
+def test_migrate_then_create_key_gives_a_working_key(tmp_path):
     env = {"SHEETGAUGE_DATA_DIR": str(tmp_path / "data")}
     env.pop("SHEETGAUGE_ADMIN_KEY", None)
     first = sheetgauge("migrate", env=env)
@@ -36,8 +36,15 @@ def test_migrate_then_create_key_gives_a_working_key(tmp_path, live_server_facto
     assert key.startswith("sg_")
     bad = sheetgauge("create-key", "--name", "x", "--role", "root", env=env)
     assert bad.returncode != 0 and "invalid choice" in bad.stderr
-    server = live_server_factory()
-    r = httpx.get(server.url + "/api/v1/me", headers=auth(key))
+    # the app on the same data folder (in-process: that `run` serves the command line's
+    # database is the next test's, which rotates the key with the command line)
+    from fastapi.testclient import TestClient
+
+    from sheetgauge.api.app import create_app
+    from sheetgauge.settings import Settings
+
+    with TestClient(create_app(Settings(data_dir=tmp_path / "data", workers=0), run_jobs=False)) as client:
+        r = client.get("/api/v1/me", headers=auth(key))
     assert r.json() == {"name": "mes-line-2", "role": "mes"}
 
 
