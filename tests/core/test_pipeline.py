@@ -138,3 +138,22 @@ def test_measure_part_results_are_pinned(scene):
     for k, v in truth.dimensions.items():
         assert abs(dims[k] - v) < 0.002, k
     assert len(r.lines) == 4 and len(r.arcs) == 4
+
+
+def test_upper_edges_in_row_chunks_on_threads_equal_one_batch(stages, monkeypatch):
+    """The edge fits run in row chunks on one thread per core: bit for bit the result
+    of a single batch (every profile is its own fit)."""
+    from sheetgauge.core import upper_edge as ue_mod
+
+    s = stages
+    n = len(s["pts"].q)
+    monkeypatch.setattr(ue_mod, "_cores", lambda: 2)
+    monkeypatch.setattr(ue_mod, "PARALLEL_MIN_ROWS", 10**9)
+    one = upper_edges(s["g"], s["pts"], s["geo"], s["levels"], s["opt"])
+    monkeypatch.setattr(ue_mod, "PARALLEL_MIN_ROWS", 100)
+    monkeypatch.setattr(ue_mod, "CHUNK_ROWS", 300)
+    assert len(ue_mod._row_chunks(n)) >= 4  # the points are split several ways
+    many = upper_edges(s["g"], s["pts"], s["geo"], s["levels"], s["opt"])
+    for name in ("upper_px", "lower_px", "visible", "delta", "sigma", "ok"):
+        np.testing.assert_array_equal(getattr(one, name), getattr(many, name), err_msg=name)
+    assert one.wall_share == many.wall_share and one.thickness_check == many.thickness_check

@@ -39,6 +39,8 @@ Pixel coordinates follow ``core.camera`` (origin at the centre of the top-left p
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -188,6 +190,11 @@ def predict_wall_offset(
 
 
 def _ray_polyline_rows(P, m, C, window, idx, start=None, length=None):
+    """:func:`_ray_polyline_chunk` over all rows (in row chunks on both cores)."""
+    return _map_rows(_ray_polyline_chunk, len(P), (P, m, idx, start, length), const=(C, window))[0]
+
+
+def _ray_polyline_chunk(P, m, idx, start, length, C, window):
     """Signed offset s along m where the line ``P_i + s m_i`` crosses the closed
     polyline(s) ``C``, searching segments ``i-window .. i+window`` of the point's own
     contour (``start``/``length`` per row: where it begins in ``C`` and its length; None:
@@ -217,7 +224,7 @@ def _ray_polyline_rows(P, m, C, window, idx, start=None, length=None):
     sv = np.where(ok, sv, np.inf)
     j = np.argmin(np.abs(sv), axis=1)
     out = sv[np.arange(len(P)), j]
-    return np.where(np.isfinite(out), out, np.nan)
+    return (np.where(np.isfinite(out), out, np.nan),)
 
 
 def wall_offsets_from_contour(
@@ -305,14 +312,81 @@ class ProfileFit:
     wall_grey: float = float("nan")  # the wall grey G used where the wall is visible
 
 
+# -- rows on both cores ----------------------------------------------------------------
+# Every edge profile is fitted on its own: the rows of the gathers and of the solves are
+# independent, and numpy releases the GIL inside each whole-array operation, so large
+# batches are cut into chunks and run in one thread per core.  A row's arithmetic does
+# not depend on the chunk it is in: the results are bit for bit those of one batch.
+CHUNK_ROWS = 2048
+"""Rows per chunk at most: a chunk's arrays (~30 samples a row, float32) stay in the
+core's cache through the dozens of passes of a solve; the chunks are as many as a
+multiple of the cores, each core's thread taking its share."""
+
+PARALLEL_MIN_ROWS = 600
+"""Batches smaller than this run in the calling thread (a hand-off costs ~0.1 ms)."""
+
+
+def _cores() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+_POOL: ThreadPoolExecutor | None = None
+_POOL_PID = -1
+
+
+def _pool() -> ThreadPoolExecutor:
+    """One pool per process (rebuilt in a forked child: a parent's threads do not
+    survive the fork)."""
+    global _POOL, _POOL_PID
+    if _POOL is None or _POOL_PID != os.getpid():
+        _POOL, _POOL_PID = ThreadPoolExecutor(max_workers=_cores(), thread_name_prefix="sheetgauge-rows"), os.getpid()
+    return _POOL
+
+
+def _row_chunks(n: int) -> list[slice]:
+    cores = _cores()
+    k = cores * -(-n // (CHUNK_ROWS * cores)) if (n >= PARALLEL_MIN_ROWS and cores > 1) else 1
+    if k <= 1:
+        return [slice(0, n)]
+    cuts = np.linspace(0, n, k + 1).round().astype(int)
+    return [slice(int(a), int(b)) for a, b in zip(cuts[:-1], cuts[1:])]
+
+
+def _map_rows(fn, n: int, row_args: tuple, *, const: tuple = (), kw: dict | None = None):
+    """``fn(*(a[chunk] for a in row_args), *const, **kw)`` over row chunks of ``n`` rows
+    (in threads when large), the tuple results concatenated in row order."""
+    kw = kw or {}
+    chunks = _row_chunks(n)
+    if len(chunks) == 1:
+        return fn(*row_args, *const, **kw)
+    futs = [_pool().submit(fn, *(None if a is None else a[c] for a in row_args), *const, **kw) for c in chunks]
+    parts = [f.result() for f in futs]
+    return tuple(np.concatenate([p[i] for p in parts]) for i in range(len(parts[0])))
+
+
 def _gather(image, q, m, t, s_lo, s_hi, step, lateral, kappa_m=None):
-    """Nearest pixels along each normal: values, exact normal offsets s, weights.
+    """:func:`_gather_rows` over all points (in row chunks on both cores)."""
+    ns = int(np.ceil((s_hi - s_lo).max() / step)) + 1
+    return _map_rows(_gather_rows, len(q), (q, m, t, s_lo, s_hi, kappa_m), const=(image, step, lateral, ns))
+
+
+def _solve(y, s, w, delta, two, sigma, G, *, search, iters, sigma_free):
+    """:func:`_solve_rows` over all profiles (in row chunks on both cores)."""
+    return _map_rows(_solve_rows, len(y), (y, s, w, delta, two, sigma, G),
+                     kw=dict(search=search, iters=iters, sigma_free=sigma_free))
+
+
+def _gather_rows(q, m, t, s_lo, s_hi, kappa_m, image, step, lateral, ns):
+    """Nearest pixels along each normal: values, exact normal offsets s, weights (``ns``
+    samples a row, those beyond ``s_hi`` weighted 0).
 
     With ``kappa_m`` the offset of a pixel ``l`` to the side of the normal line is
     measured to the curved edge, not to its tangent: ``s - κ l² / 2`` (a hole of
     radius R otherwise reads ~l²/2R small, 0.006 px at R = 26 px)."""
     h, w = image.shape[:2]
-    ns = int(np.ceil((s_hi - s_lo).max() / step)) + 1
     j = np.arange(ns)[None, :]
     s_nom = s_lo[:, None] + j * step  # (N, ns)
     inside = s_nom <= s_hi[:, None] + 1e-9
@@ -437,7 +511,7 @@ def _init_edge(y, s, w, delta, G):
     return s_edge - delta * np.clip(wfrac, 0.0, 1.0)
 
 
-def _solve(y, s, w, delta, two, sigma, G, *, search, iters, sigma_free):
+def _solve_rows(y, s, w, delta, two, sigma, G, *, search, iters, sigma_free):
     """Gauss–Newton (variable projection: grey levels solved linearly at each step)
     for s0 (and sigma), started from the area edge.  Works in the dtype of ``y``."""
     dt = y.dtype
