@@ -838,49 +838,72 @@ def segment_contour(
     shapes : try slots and rectangles as whole shapes (circles are always tried).
     """
     P = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    n = len(P)
-    if valid is None:
-        valid = np.isfinite(P).all(axis=1)
-    else:
-        valid = np.asarray(valid, bool) & np.isfinite(P).all(axis=1)
     Ppx = None if points_px is None else np.asarray(points_px, dtype=np.float64).reshape(-1, 2)
-    if Ppx is not None:
-        valid &= np.isfinite(Ppx).all(axis=1)
+    valid = _usable(P, Ppx, valid)
     if valid.sum() < min_points:
         return ContourFeatures(None, [])
-    extent = float(np.ptp(P[valid], axis=0).max())
     if max_radius is None:
-        max_radius = 50.0 * max(extent, 1e-9)
+        max_radius = 50.0 * max(float(np.ptp(P[valid], axis=0).max()), 1e-9)
     ctol = tol if circle_tol is None else circle_tol
-
     nv = int(valid.sum())
-    if closed and nv >= max(min_points, 12) and nv >= 0.8 * n:
+    if closed and nv >= max(min_points, 12) and nv >= 0.8 * len(P):
         # whole shapes: a few failed edge fits (a glint, a speck of dust on the wall), a
         # burr, a nick must not turn a hole into arcs
-        vidx = np.flatnonzero(valid)
-        Pv = P[vidx]
-        Pv_px = None if Ppx is None else Ppx[vidx]
-        if hole is None:
-            hole = _shoelace(Pv_px if Pv_px is not None else Pv) > 0
-        kind = "hole" if hole else "outer"
-        floor = DEFECT_FLOOR_TOL * tol
-        wc = _whole_circle(Pv, ctol, floor, max_radius)
-        if wc is not None:
-            feat = _circle_feature(Pv, Pv_px, wc, vidx, bool(hole), kind)
-            return ContourFeatures(feat.fit, [], feat, feat.defects)
-        if shapes:
-            for slot in (True, False):
-                wb = _whole_box(Pv, tol, floor, slot)
-                if wb is None:
-                    continue
-                f, keep, res = wb
-                try:
-                    feat = _box_feature(Pv, Pv_px, vidx, f, keep, res, bool(hole), kind)
-                except FitError:
-                    continue
-                return ContourFeatures(None, _box_segments(P, Ppx, vidx, f, keep, min_points), feat, feat.defects)
+        whole = _whole_shape(P, Ppx, valid, tol, ctol, max_radius, min_points, hole, shapes)
+        if whole is not None:
+            return whole
+    pieces = _split_pieces(P, valid, closed, tol, max_radius, min_points)
+    pieces = _merge_pieces(pieces, P, tol, max_radius, wrap=closed and bool(valid.all()))
+    return ContourFeatures(None, _fitted_segments(pieces, P, Ppx, trim, min_points))
 
-    pieces: list[tuple[str, np.ndarray, object]] = []
+
+def _usable(P: np.ndarray, Ppx: np.ndarray | None, valid: np.ndarray | None) -> np.ndarray:
+    """The points that may join a feature: given valid, finite in both units."""
+    ok = np.isfinite(P).all(axis=1)
+    if valid is not None:
+        ok = np.asarray(valid, bool) & ok
+    if Ppx is not None:
+        ok &= np.isfinite(Ppx).all(axis=1)
+    return ok
+
+
+def _whole_shape(P, Ppx, valid, tol, ctol, max_radius, min_points, hole, shapes) -> ContourFeatures | None:
+    """The contour as one circle, else (``shapes``) one slot or rounded rectangle, each
+    with its defects; None when it is none of them."""
+    vidx = np.flatnonzero(valid)
+    Pv = P[vidx]
+    Pv_px = None if Ppx is None else Ppx[vidx]
+    if hole is None:
+        hole = _shoelace(Pv_px if Pv_px is not None else Pv) > 0
+    kind = "hole" if hole else "outer"
+    floor = DEFECT_FLOOR_TOL * tol
+    wc = _whole_circle(Pv, ctol, floor, max_radius)
+    if wc is not None:
+        feat = _circle_feature(Pv, Pv_px, wc, vidx, bool(hole), kind)
+        return ContourFeatures(feat.fit, [], feat, feat.defects)
+    if not shapes:
+        return None
+    for slot in (True, False):
+        wb = _whole_box(Pv, tol, floor, slot)
+        if wb is None:
+            continue
+        f, keep, res = wb
+        try:
+            feat = _box_feature(Pv, Pv_px, vidx, f, keep, res, bool(hole), kind)
+        except FitError:
+            continue
+        return ContourFeatures(None, _box_segments(P, Ppx, vidx, f, keep, min_points), feat, feat.defects)
+    return None
+
+
+Piece = tuple  # (kind 'line' | 'arc' | 'short', indices into the contour, fit or None)
+
+
+def _split_pieces(P, valid, closed, tol, max_radius, min_points) -> list[Piece]:
+    """Every chain of valid points split recursively (at its Douglas–Peucker point)
+    until each piece is a line, an arc, or shorter than ``min_points``."""
+    n = len(P)
+    pieces: list[Piece] = []
     for chain in _chains(n, valid, closed):
         if len(chain) < min_points:
             continue
@@ -895,24 +918,25 @@ def segment_contour(
             stack = [roll[: cut + 1], roll[cut:]]
         else:
             stack = [chain]
-        done: list[tuple[str, np.ndarray, object]] = []
         while stack:
             idx = stack.pop(0)
             if len(idx) < min_points:
-                done.append(("short", idx, None))
+                pieces.append(("short", idx, None))
                 continue
             kind, fit = _classify(P[idx], tol, max_radius)
             if kind is not None:
-                done.append((kind, idx, fit))
+                pieces.append((kind, idx, fit))
                 continue
             k = _split_point(P[idx])
             stack[0:0] = [idx[: k + 1], idx[k:]]
-        pieces.extend(done)
+    return pieces
 
-    # merge neighbours that one model still fits (repeat until stable); a pair that did
-    # not merge is not tried again (the same points give the same answer: without this
-    # memory every merge re-tried every failed pair, quadratic in the pieces)
-    wrap = closed and valid.all()
+
+def _merge_pieces(pieces: list[Piece], P, tol, max_radius, *, wrap: bool) -> list[Piece]:
+    """Neighbours that one model still fits merged (repeated until stable; ``wrap``: the
+    last piece neighbours the first).  A pair that did not merge is not tried again (the
+    same points give the same answer: without this memory every merge re-tried every
+    failed pair, quadratic in the pieces)."""
     changed = True
     failed: set[tuple] = set()
     while changed and len(pieces) > 1:
@@ -928,10 +952,7 @@ def segment_contour(
             if key in failed:
                 continue
             idx = np.concatenate([a_, b_[1:]])
-            if ki == "line":
-                f = _try_line(P[idx], tol)
-            else:
-                f = _try_arc(P[idx], tol, max_radius)
+            f = _try_line(P[idx], tol) if ki == "line" else _try_arc(P[idx], tol, max_radius)
             if f is None:
                 failed.add(key)
                 continue
@@ -942,43 +963,56 @@ def segment_contour(
                 pieces = pieces[:i] + [merged] + pieces[j + 1 :]
             changed = True
             break
+    return pieces
 
+
+def _fitted_segments(pieces: list[Piece], P, Ppx, trim: int, min_points: int) -> list[Segment]:
+    """The final fits of the pieces (corners and short pieces dropped), each on its
+    points less ``trim`` at each end, in the measurement units and in px."""
     segments: list[Segment] = []
-    for kind, idx, fit in pieces:
+    for kind, idx, _ in pieces:
         if kind == "short":
             continue
-        if kind == "line":
-            core = idx[trim:-trim] if len(idx) > 2 * trim + min_points else idx
-            try:
-                lf = fit_line(P[core])
-            except FitError:
-                continue
-            ends = P[[idx[0], idx[-1]]]
-            t = (ends - lf.point) @ lf.direction
-            lf = LineFit(**{**lf.__dict__, "p1": lf.point + t[0] * lf.direction, "p2": lf.point + t[1] * lf.direction})
+        core = idx[trim:-trim] if len(idx) > 2 * trim + min_points else idx
+        seg = _line_segment(P, Ppx, idx, core) if kind == "line" else _arc_segment(P, Ppx, idx, core, min_points)
+        if seg is not None:
+            segments.append(seg)
+    return segments
+
+
+def _line_through_ends(P: np.ndarray, idx: np.ndarray, core: np.ndarray) -> LineFit:
+    """The line fitted on ``core``, its ends the projections of the piece's end points."""
+    lf = fit_line(P[core])
+    t = (P[[idx[0], idx[-1]]] - lf.point) @ lf.direction
+    return LineFit(**{**lf.__dict__, "p1": lf.point + t[0] * lf.direction, "p2": lf.point + t[1] * lf.direction})
+
+
+def _line_segment(P, Ppx, idx, core) -> Segment | None:
+    try:
+        lf = _line_through_ends(P, idx, core)
+    except FitError:
+        return None
+    lp = None
+    if Ppx is not None:
+        try:
+            lp = _line_through_ends(Ppx, idx, core)
+        except FitError:
             lp = None
-            if Ppx is not None:
-                try:
-                    lp = fit_line(Ppx[core])
-                    tp = (Ppx[[idx[0], idx[-1]]] - lp.point) @ lp.direction
-                    lp = LineFit(**{**lp.__dict__, "p1": lp.point + tp[0] * lp.direction, "p2": lp.point + tp[1] * lp.direction})
-                except FitError:
-                    lp = None
-            segments.append(Segment("line", idx, lf, fit_px=lp))
-        else:
-            if len(idx) < max(min_points, 12):
-                continue  # a blurred (concave) corner, not a drawn arc
-            core = idx[trim:-trim] if len(idx) > 2 * trim + min_points else idx
-            try:
-                cf = fit_circle(P[core])
-            except FitError:
-                continue
-            a = cf.angles_deg(P[[idx[0], idx[-1]]])
+    return Segment("line", idx, lf, fit_px=lp)
+
+
+def _arc_segment(P, Ppx, idx, core, min_points) -> Segment | None:
+    if len(idx) < max(min_points, 12):
+        return None  # a blurred (concave) corner, not a drawn arc
+    try:
+        cf = fit_circle(P[core])
+    except FitError:
+        return None
+    a = cf.angles_deg(P[[idx[0], idx[-1]]])
+    cp = None
+    if Ppx is not None:
+        try:
+            cp = fit_circle(Ppx[core])
+        except FitError:
             cp = None
-            if Ppx is not None:
-                try:
-                    cp = fit_circle(Ppx[core])
-                except FitError:
-                    cp = None
-            segments.append(Segment("arc", idx, cf, float(a[0]), float(a[1]), fit_px=cp))
-    return ContourFeatures(None, segments)
+    return Segment("arc", idx, cf, float(a[0]), float(a[1]), fit_px=cp)
