@@ -75,3 +75,15 @@ def test_jsonable_makes_numpy_and_non_finite_values_json_safe():
                     "e": {1: np.inf}})
     assert out == {"a": 1.5, "b": [0, 1, 2], "c": [2, None], "d": True, "e": {"1": None}}
     assert type(out["a"]) is float and type(out["b"][0]) is int
+
+
+def test_jsonable_keeps_point_rows_of_finite_floats_and_cleans_the_others():
+    rows = [[1.5, 2.0], [3.25, -4.0]]
+    out = jsonable({"upper": rows, "bad": [[1.0, float("nan")], [float("inf"), 2.0]], "mixed": [[1.0, 2], [3.0, "x"]],
+                    "tup": ([0.5, 1.5],), "ragged": [[1.0], [2.0, 3.0, float("-inf")]], "nested": [[[1.0]], [2.0]]})
+    assert out["upper"] == rows
+    assert out["bad"] == [[1.0, None], [None, 2.0]]
+    assert out["mixed"] == [[1.0, 2], [3.0, "x"]] and type(out["mixed"][0][1]) is int
+    assert out["tup"] == [[0.5, 1.5]] and type(out["tup"]) is list
+    assert out["ragged"] == [[1.0], [2.0, 3.0, None]]
+    assert out["nested"] == [[[1.0]], [2.0]]

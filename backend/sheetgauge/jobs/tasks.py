@@ -11,6 +11,7 @@ import dataclasses
 import math
 import os
 import time
+from itertools import chain
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -70,8 +71,9 @@ def jsonable(value: Any) -> Any:
     """Numpy scalars/arrays -> Python; NaN/inf -> None (JSON has no such numbers).
 
     Dispatched on the exact type (a record holds ~10^5 numbers: point lists of every
-    contour), with lists of plain floats converted in one comprehension; subclasses and
-    numpy types take the general path."""
+    contour), with lists of plain floats converted in one comprehension and lists of
+    rows of finite floats (the contours' points) checked in C-level passes and kept as
+    they are; subclasses and numpy types take the general path."""
     t = type(value)
     if t is float:
         return value if math.isfinite(value) else None
@@ -80,10 +82,22 @@ def jsonable(value: Any) -> Any:
     if t is dict:
         return {k if type(k) is str else str(k): jsonable(v) for k, v in value.items()}
     if t is list or t is tuple:
-        if value and all(type(v) is float for v in value):
-            return _floats(value)
+        if value:
+            t0 = type(value[0])
+            if t0 is float and all(type(v) is float for v in value):
+                return _floats(value)
+            if t0 is list and _finite_float_rows(value):
+                return value if t is list else list(value)
         return [jsonable(v) for v in value]
     return _jsonable_other(value)
+
+
+def _finite_float_rows(value: list) -> bool:
+    """Whether ``value`` is a list of lists of finite plain floats (JSON as it is)."""
+    if set(map(type, value)) != {list}:
+        return False
+    items = set(map(type, chain.from_iterable(value)))
+    return items == {float} and all(map(math.isfinite, chain.from_iterable(value)))
 
 
 def _jsonable_other(value: Any) -> Any:
