@@ -7,7 +7,7 @@ from datetime import UTC, datetime
 from typing import Annotated, Any, Literal
 
 from fastapi import Depends, File, Form, Path, Query, UploadFile
-from fastapi.responses import JSONResponse, Response
+from fastapi.responses import Response
 from sqlalchemy import and_, or_, select
 from sqlalchemy.orm import Session
 from starlette.concurrency import run_in_threadpool
@@ -54,12 +54,16 @@ def respond_job(state, model, rec, to_dict, session_factory, schema, *, waited: 
     """201 with the finished record, 202 while it is queued/running, 422 for bad input.
     The body goes through ``schema`` so it reads exactly like the record's GET.
 
+    ``waited=True``: ``rec`` is the record as ``wait_for_record`` last read it (done,
+    failed, or as the wait ended), not read again (a record of a few MB costs its JSON
+    parse each time); only the job's attempts are looked up.
     ``waited=False`` (``sync_wait_s`` = 0: the POST does not wait for the job): always
     202 with ``rec`` as it was stored (queued, 0 attempts), never a re-read, so the
-    answer does not depend on how far a worker got in the meantime."""
+    answer does not depend on how far a worker got in the meantime.
+    The body is serialised by the schema itself (pydantic-core: a fraction of the time of
+    a dump to Python objects and ``json.dumps``)."""
     if waited:
         with session_factory() as s:  # closed before to_dict: no nested SQLite transactions
-            rec = s.get(model, rec.id)
             attempts = job_attempts(s, rec.id)
     else:
         attempts = 0
@@ -67,7 +71,8 @@ def respond_job(state, model, rec, to_dict, session_factory, schema, *, waited: 
     if rec.status == "failed" and rec.error_code in INPUT_ERROR_CODES:
         return error_response(422, rec.error_code, f"{rec.error} ({model.__tablename__[:-1]} {rec.id} recorded as failed)")
     status = 201 if rec.status in ("done", "failed") else 202
-    return JSONResponse(schema.model_validate(body).model_dump(mode="json", by_alias=True), status_code=status, headers={"Location": f"/api/v1/{model.__tablename__}/{rec.id}"})
+    return Response(schema.model_validate(body).model_dump_json(by_alias=True), status_code=status,
+                    media_type="application/json", headers={"Location": f"/api/v1/{model.__tablename__}/{rec.id}"})
 
 
 @router.post(
