@@ -2,11 +2,18 @@
 
 from __future__ import annotations
 
+import functools
+import json
 from collections.abc import Iterator
 from contextlib import contextmanager
 
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.orm import Session, sessionmaker
+
+
+# JSON columns are written compact (no blanks after separators): a measurement record
+# holds ~10^5 numbers, and the blanks were a tenth of its bytes, written and parsed
+_json_compact = functools.partial(json.dumps, separators=(",", ":"))
 
 
 def make_engine(url: str) -> Engine:
@@ -16,6 +23,7 @@ def make_engine(url: str) -> Engine:
             url,
             connect_args={"timeout": 30, "check_same_thread": False},
             pool_pre_ping=False,
+            json_serializer=_json_compact,
         )
 
         @event.listens_for(engine, "connect")
@@ -36,7 +44,7 @@ def make_engine(url: str) -> Engine:
             conn.exec_driver_sql("BEGIN IMMEDIATE")
 
         return engine
-    return create_engine(url, pool_pre_ping=True, pool_size=10, max_overflow=20)
+    return create_engine(url, pool_pre_ping=True, pool_size=10, max_overflow=20, json_serializer=_json_compact)
 
 
 def make_sessionmaker(engine: Engine) -> sessionmaker[Session]:
