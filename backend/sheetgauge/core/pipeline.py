@@ -635,11 +635,15 @@ def _r6(v) -> list[float]:
     return [round(float(x), 6) for x in v]
 
 
-def _centre_px(geo: Geometry, center) -> list[float]:
-    """The image of a circle's centre (at the upper face's height)."""
-    if geo.mm_mode:
-        return _r6(project_plane_points(geo.camera, geo.plane, np.asarray(center)[None], geo.T_proj)[0])
-    return _r6(center)
+def _fill_centres_px(geo: Geometry, items: list[tuple[dict, np.ndarray]]) -> None:
+    """Set ``center_px`` of every (feature dict, centre) to the image of the centre (at
+    the upper face's height): all of a part's centres projected in one call."""
+    if not items:
+        return
+    c = np.array([np.asarray(ctr, dtype=np.float64) for _, ctr in items])
+    px = project_plane_points(geo.camera, geo.plane, c, geo.T_proj) if geo.mm_mode else c
+    for (d, _), p in zip(items, px):
+        d["center_px"] = _r6(p)
 
 
 def _height_sensitivity(xi, oki, seen, center, plane: PlanePose) -> tuple[np.ndarray, float]:
@@ -699,6 +703,7 @@ def part_features(region: PartRegion, cs: ContourSet, pts: EdgePoints, ue: Upper
     height_sens: dict = {}
     rims: dict = {}
     arc_fits: list = []
+    centres: list = []  # (feature dict, centre): their center_px, projected at the end
     outer_xy = None
     tol = opt.segment_tol_px * pp.scale
     for local, gi in enumerate(region.contour_ids):
@@ -731,10 +736,11 @@ def part_features(region: PartRegion, cs: ContourSet, pts: EdgePoints, ue: Upper
             cid = f"C{len(circles) + 1}"
             circles.append({
                 "id": cid, "contour_id": local, "center": _r6(cf.center), "diameter": round(2 * cf.radius, 6),
-                "center_px": _centre_px(geo, cf.center), "roundness": round(cf.roundness, 6),
+                "center_px": None, "roundness": round(cf.roundness, 6),
                 "n_points": int(cf.n_points), "center_se": _r6(cf.center_se), "diameter_se": round(2 * cf.radius_se, 6),
                 "kind": kind,
             })
+            centres.append((circles[-1], cf.center))
             if isinstance(rec, CircleFeature):
                 rf = rec.roundness_filtered_mm if geo.mm_mode else rec.roundness_filtered_px
                 circles[-1].update({"roundness_filtered": None if rf is None else round(float(rf), 6),
@@ -755,10 +761,11 @@ def part_features(region: PartRegion, cs: ContourSet, pts: EdgePoints, ue: Upper
                 arc_fits.append((f"A{len(arcs) + 1}", f))
                 arcs.append({
                     "id": f"A{len(arcs) + 1}", "contour_id": local, "center": _r6(f.center),
-                    "diameter": round(2 * f.radius, 6), "center_px": _centre_px(geo, f.center),
+                    "diameter": round(2 * f.radius, 6), "center_px": None,
                     "roundness": round(f.roundness, 6), "n_points": int(f.n_points),
                     "start_angle": round(seg.start_angle, 4), "end_angle": round(seg.end_angle, 4),
                 })
+                centres.append((arcs[-1], f.center))
             else:
                 lid = f"L{len(lines) + 1}"
                 lines.append({
@@ -766,6 +773,7 @@ def part_features(region: PartRegion, cs: ContourSet, pts: EdgePoints, ue: Upper
                     "straightness": round(f.straightness, 6), "n_points": int(f.n_points), "length": round(f.length, 6),
                 })
                 line_fits.append((lid, f))
+    _fill_centres_px(geo, centres)
     return PartFeatures(tuple(contours), tuple(circles), tuple(arcs), tuple(lines), tuple(circle_fits), tuple(line_fits),
                         outer_xy, tuple(profile_holes), wall_sens, tuple(warnings), tuple(slots), tuple(rects), height_sens,
                         rims, tuple(arc_fits))
