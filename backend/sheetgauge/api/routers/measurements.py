@@ -60,8 +60,7 @@ def respond_job(state, model, rec, to_dict, session_factory, schema, *, waited: 
     ``waited=False`` (``sync_wait_s`` = 0: the POST does not wait for the job): always
     202 with ``rec`` as it was stored (queued, 0 attempts), never a re-read, so the
     answer does not depend on how far a worker got in the meantime.
-    The body is serialised by the schema itself (pydantic-core: a fraction of the time of
-    a dump to Python objects and ``json.dumps``)."""
+    The body is serialised by the schema itself (:func:`schema_response`)."""
     if waited:
         with session_factory() as s:  # closed before to_dict: no nested SQLite transactions
             attempts = job_attempts(s, rec.id)
@@ -71,8 +70,15 @@ def respond_job(state, model, rec, to_dict, session_factory, schema, *, waited: 
     if rec.status == "failed" and rec.error_code in INPUT_ERROR_CODES:
         return error_response(422, rec.error_code, f"{rec.error} ({model.__tablename__[:-1]} {rec.id} recorded as failed)")
     status = 201 if rec.status in ("done", "failed") else 202
+    return schema_response(schema, body, status, {"Location": f"/api/v1/{model.__tablename__}/{rec.id}"})
+
+
+def schema_response(schema, body: dict, status: int = 200, headers: dict | None = None) -> Response:
+    """``body`` validated by ``schema`` and serialised by it (pydantic-core's JSON: the
+    same document as a route's ``response_model`` gives, in a fraction of the time for a
+    record of ~10^5 numbers)."""
     return Response(schema.model_validate(body).model_dump_json(by_alias=True), status_code=status,
-                    media_type="application/json", headers={"Location": f"/api/v1/{model.__tablename__}/{rec.id}"})
+                    media_type="application/json", headers=headers)
 
 
 @router.post(
@@ -310,9 +316,9 @@ def _get(session: Session, measurement_id: str) -> Measurement:
 
 
 @router.get("/measurements/{measurement_id}", response_model=MeasurementSchema, summary="One measurement")
-def get_measurement(measurement_id: IdPath, session: DbSession, _p: AnyRole) -> dict:
+def get_measurement(measurement_id: IdPath, session: DbSession, _p: AnyRole) -> Response:
     m = _get(session, measurement_id)
-    return with_reviews(session, measurement_dict(m, job_attempts(session, m.id)), m)
+    return schema_response(MeasurementSchema, with_reviews(session, measurement_dict(m, job_attempts(session, m.id)), m))
 
 
 @router.get(
