@@ -937,93 +937,123 @@ def _align_holes(mc: np.ndarray, md: np.ndarray, nc: np.ndarray, nd: np.ndarray,
     nm, nn = len(mc), len(nc)
     if nm < 2 or nn < 2:
         return None
-    tn, tm = cKDTree(nc), cKDTree(mc)
-    k = min(HOLE_DESCRIPTOR_K, nm - 1, nn - 1)
-    dmk, jm = tm.query(mc, k=k + 1)
-    dmk, jm = dmk[:, 1:].reshape(nm, k), jm[:, 1:].reshape(nm, k)
-    dnk = tn.query(nc, k=k + 1)[0][:, 1:].reshape(nn, k)
-    tol = np.maximum(gate, 0.01 * dmk[:, -1])
-    dtree = cKDTree(dnk)
-    n_desc = np.asarray(dtree.query_ball_point(dmk, r=tol, p=np.inf, return_length=True))
+    search = _HoleSearch(mc, md, nc, nd, gate, cKDTree(nc), cKDTree(mc))
+    far = search.far
+    rare = [int(a) for a in np.lexsort((-far, search.n_desc)) if search.n_desc[a]]  # fewest candidates, then outermost
+    search.base_pass(rare, search.descriptor_candidates, search.n_desc)
+    if not search.enough():
+        every = np.arange(nn)
+        search.base_pass(list(np.argsort(-far)), lambda a: every[_dia_ok(md[a], nd)])
+    if search.best is None:
+        return None
+    return search.best[2], search.best[3]
 
-    def cand_desc(a):
-        c = np.asarray(dtree.query_ball_point(dmk[a], r=tol[a], p=np.inf), dtype=int)
-        return c[_dia_ok(md[a], nd[c])]
 
-    ctr = mc.mean(axis=0)
-    far = np.hypot(*(mc - ctr).T)
-    goal = min(nm, nn)
-    best = None
-    tried = 0
-    # a fixed spread subsample of the measured holes: a hypothesis that matches clearly
-    # fewer of them than the best so far is not grown (a short base fixes the rotation
-    # to ~ 2 x centre noise / pitch, far holes land well within the gate)
-    probe = np.argsort(far)[np.linspace(0, nm - 1, min(nm, 32)).astype(int)]
-    probe_best = 0
+def _same_hypothesis(r1, r2) -> bool:
+    return r1[0] == r2[0] and np.allclose(r1[2], r2[2], atol=1e-6) and np.allclose(r1[3], r2[3], atol=1e-3)
 
-    def same(r1, r2) -> bool:
-        return r1[0] == r2[0] and np.allclose(r1[2], r2[2], atol=1e-6) and np.allclose(r1[3], r2[3], atol=1e-3)
 
-    def base_pass(order, candidates, n_cand=None):
-        nonlocal best, tried, probe_best
+def _better(r1, r2) -> bool:
+    """``r1`` matches more holes than ``r2`` (or as many with a smaller residual)."""
+    return r2 is None or (r1[0], -r1[1]) > (r2[0], -r2[1])
+
+
+# a fixed spread subsample of this many measured holes screens each hypothesis
+_PROBE_HOLES = 32
+# a hypothesis that matches fewer probe holes than this share of the best is not grown
+_PROBE_SHARE = 0.7
+
+
+class _HoleSearch:
+    """The state of :func:`_align_holes`' search: the descriptors, the best hypothesis
+    so far ``(n matched, residual, R, t)`` and how many were tried."""
+
+    def __init__(self, mc, md, nc, nd, gate, tn, tm):
+        self.mc, self.md, self.nc, self.nd, self.gate, self.tn = mc, md, nc, nd, gate, tn
+        nm, nn = len(mc), len(nc)
+        self.k = k = min(HOLE_DESCRIPTOR_K, nm - 1, nn - 1)
+        dmk, jm = tm.query(mc, k=k + 1)
+        self.dmk, self.jm = dmk[:, 1:].reshape(nm, k), jm[:, 1:].reshape(nm, k)
+        dnk = tn.query(nc, k=k + 1)[0][:, 1:].reshape(nn, k)
+        self.tol = np.maximum(gate, 0.01 * self.dmk[:, -1])
+        from scipy.spatial import cKDTree
+
+        self.dtree = cKDTree(dnk)
+        self.n_desc = np.asarray(self.dtree.query_ball_point(self.dmk, r=self.tol, p=np.inf, return_length=True))
+        self.far = np.hypot(*(mc - mc.mean(axis=0)).T)
+        self.goal = min(nm, nn)
+        self.best = None
+        self.tried = 0
+        # a short base fixes the rotation to ~ 2 x centre noise / pitch: far holes land
+        # well within the gate, so the probe holes screen a hypothesis cheaply
+        self.probe = np.argsort(self.far)[np.linspace(0, nm - 1, min(nm, _PROBE_HOLES)).astype(int)]
+        self.probe_best = 0
+
+    def enough(self) -> bool:
+        """The best hypothesis matches at least half the holes."""
+        return self.best is not None and self.best[0] >= max(2, self.goal // 2)
+
+    def descriptor_candidates(self, a):
+        """The nominal holes whose descriptor and diameter match measured hole ``a``'s."""
+        c = np.asarray(self.dtree.query_ball_point(self.dmk[a], r=self.tol[a], p=np.inf), dtype=int)
+        return c[_dia_ok(self.md[a], self.nd[c])]
+
+    def base_pass(self, order, candidates, n_cand=None) -> None:
+        """Try the base holes ``order`` in turn, each with its ``candidates``."""
         bases = 0
         for a in order:
-            if (n_cand is not None and best is not None and best[0] >= max(2, goal // 2)
-                    and n_cand[a] > max(16, 4 * n_cand[order[0]])):
+            if n_cand is not None and self.enough() and n_cand[a] > max(16, 4 * n_cand[order[0]]):
                 return  # the rare (distinctive) base holes are done: the common ones cannot do better
-            # the partner: the nearest neighbour far enough to fix the rotation
-            nb = [q for q in range(k) if dmk[a, q] >= 2 * gate]
-            if not nb:
-                continue
-            b = int(jm[a, nb[0]])
-            D = float(dmk[a, nb[0]])
-            tl = max(gate, 0.01 * D)
-            others = [int(jm[a, q]) for q in range(k) if q != nb[0]]
-            here = None
-            for i in candidates(a):
-                js = [j for j in tn.query_ball_point(nc[i], D + tl) if j != i]
-                for j in js:
-                    dij = float(np.hypot(*(nc[j] - nc[i])))
-                    if abs(dij - D) >= tl or not _dia_ok(md[b], nd[j]):
-                        continue
-                    tried += 1
-                    if tried > HOLE_HYPOTHESES_MAX:
-                        return
-                    R, t = _two_point(mc[a], mc[b], nc[i], nc[j])
-                    if others:
-                        ok = _nearest_compatible(mc[others] @ R.T + t, md[others], tn, nd, gate)[0]
-                        if ok.sum() < (len(others) + 1) // 2:
-                            continue
-                    n_probe = int(_nearest_compatible(mc[probe] @ R.T + t, md[probe], tn, nd, gate)[0].sum())
-                    if n_probe < 0.7 * probe_best:
-                        continue
-                    probe_best = max(probe_best, n_probe)
-                    r_ = _refine_holes(mc, md, nc, nd, tn, gate, R, t)
-                    if r_ is None:
-                        continue
-                    if here is None or (r_[0], -r_[1]) > (here[0], -here[1]):
-                        here = r_
+            here = self._best_for_base(a, candidates)
+            if self.tried > HOLE_HYPOTHESES_MAX:
+                return
             if here is None:
                 continue
             # every candidate of this base hole tried: done when it is all the holes, or
             # when a second base hole finds the same best (a base hole whose descriptor
             # was changed by a missing neighbour cannot hold the true hypothesis, but two
             # agreeing ones do)
-            agreed = best is not None and same(here, best)
-            if best is None or (here[0], -here[1]) > (best[0], -best[1]):
-                best = here
+            agreed = self.best is not None and _same_hypothesis(here, self.best)
+            if _better(here, self.best):
+                self.best = here
             bases += 1
-            if best[0] >= goal or (best[0] >= max(2, goal // 2) and (agreed or bases >= HOLE_BASES_MAX)):
+            if self.best[0] >= self.goal or (self.enough() and (agreed or bases >= HOLE_BASES_MAX)):
                 return
 
-    rare = [int(a) for a in np.lexsort((-far, n_desc)) if n_desc[a]]  # fewest candidates, then outermost
-    base_pass(rare, cand_desc, n_desc)
-    if best is None or best[0] < max(2, goal // 2):
-        every = np.arange(nn)
-        base_pass(list(np.argsort(-far)), lambda a: every[_dia_ok(md[a], nd)])
-    if best is None:
-        return None
-    return best[2], best[3]
+    def _best_for_base(self, a, candidates):
+        """The best grown hypothesis that maps base hole ``a`` and its partner onto a
+        candidate nominal pair, or None (``tried`` past the cap stops it)."""
+        mc, md, nc, nd, gate, tn, dmk, jm = self.mc, self.md, self.nc, self.nd, self.gate, self.tn, self.dmk, self.jm
+        # the partner: the nearest neighbour far enough to fix the rotation
+        nb = [q for q in range(self.k) if dmk[a, q] >= 2 * gate]
+        if not nb:
+            return None
+        b = int(jm[a, nb[0]])
+        D = float(dmk[a, nb[0]])
+        tl = max(gate, 0.01 * D)
+        others = [int(jm[a, q]) for q in range(self.k) if q != nb[0]]
+        here = None
+        for i in candidates(a):
+            for j in (j for j in tn.query_ball_point(nc[i], D + tl) if j != i):
+                dij = float(np.hypot(*(nc[j] - nc[i])))
+                if abs(dij - D) >= tl or not _dia_ok(md[b], nd[j]):
+                    continue
+                self.tried += 1
+                if self.tried > HOLE_HYPOTHESES_MAX:
+                    return None
+                R, t = _two_point(mc[a], mc[b], nc[i], nc[j])
+                if others:
+                    ok = _nearest_compatible(mc[others] @ R.T + t, md[others], tn, nd, gate)[0]
+                    if ok.sum() < (len(others) + 1) // 2:
+                        continue
+                n_probe = int(_nearest_compatible(mc[self.probe] @ R.T + t, md[self.probe], tn, nd, gate)[0].sum())
+                if n_probe < _PROBE_SHARE * self.probe_best:
+                    continue
+                self.probe_best = max(self.probe_best, n_probe)
+                r_ = _refine_holes(mc, md, nc, nd, tn, gate, R, t)
+                if r_ is not None and _better(r_, here):
+                    here = r_
+        return here
 
 
 def _icp(P: np.ndarray, Q: np.ndarray, R, t, iters: int = 30, tree=None):

@@ -893,26 +893,12 @@ def measure_part_with(edge_model: EdgeModel, image, *, camera=None, plane=None, 
     g, levels = stage("prepare", _prepare, image, camera, opt, warnings)
     cs = stage("contours", lambda: find_parts(g, levels, min_part_area_px=opt.min_part_area_px,
                                               min_hole_area_px=opt.min_hole_area_px))
-    if len(cs.parts) > MAX_PARTS:
-        warnings.append(f"{len(cs.parts)} parts in the image: the {MAX_PARTS} largest are measured")
-        keep = cs.parts[:MAX_PARTS]
-        ids = sorted(i for r in keep for i in r.contour_ids)
-        remap = {old: new for new, old in enumerate(ids)}
-        cs = ContourSet(tuple(cs.kinds[i] for i in ids), tuple(cs.points[i] for i in ids),
-                        tuple(PartRegion(remap[r.outer], tuple(remap[h] for h in r.holes), r.area_px, r.bbox_px) for r in keep),
-                        cs.rejected)
+    cs = _largest_parts(cs, warnings)
     pts = stage("edge_points", edge_points, g, cs, geo, opt)
     if pts.border.any():
         warnings.append(f"a part touches the image border: {int(pts.border.sum())} contour points there are not edges and were left out")
     ue = stage("upper_edge", edge_model, g, pts, geo, levels, opt)
-    if ue.thickness_check is not None and ue.thickness_check.get("consistent") is False:
-        warnings.append(
-            f"the walls seen in the image fit a thickness of about {ue.thickness_check['estimated_mm']:.1f} mm, "
-            f"not the {geo.T:g} mm used: check the thickness (dimensions may be off)"
-        )
-    if levels.polarity == "bright_on_dark" and geo.T > 0:
-        warnings.append("front-lit part: the thickness is not checked against the walls (a front light shows them by its "
-                        "angle, not by the part's thickness)")
+    warnings.extend(_wall_warnings(ue, levels, geo))
     pp = stage("thickness", plane_points, pts, ue, geo, (g.shape[1], g.shape[0]))
     feats = [stage("features", part_features, r, cs, pts, ue, pp, geo, opt) for r in cs.parts]
     model = _uncertainty_model(opt, geo)
@@ -930,6 +916,43 @@ def measure_part_with(edge_model: EdgeModel, image, *, camera=None, plane=None, 
     if len(results) > 1:
         warnings.append(f"{len(results)} parts in the image: the largest is reported at the top level, each in 'parts'")
     timings["total"] = (time.perf_counter() - t_all) * 1e3
+    method = opt.method if edge_model is upper_edges else getattr(edge_model, "method", edge_model.__name__)
+    return _assemble(results, cs, g, levels, ue, geo, opt, T, source, method, timings, warnings)
+
+
+def _largest_parts(cs: ContourSet, warnings: list[str]) -> ContourSet:
+    """``cs`` with its :data:`MAX_PARTS` largest parts only (their contours renumbered),
+    with a warning when it had more."""
+    if len(cs.parts) <= MAX_PARTS:
+        return cs
+    warnings.append(f"{len(cs.parts)} parts in the image: the {MAX_PARTS} largest are measured")
+    keep = cs.parts[:MAX_PARTS]
+    ids = sorted(i for r in keep for i in r.contour_ids)
+    remap = {old: new for new, old in enumerate(ids)}
+    return ContourSet(tuple(cs.kinds[i] for i in ids), tuple(cs.points[i] for i in ids),
+                      tuple(PartRegion(remap[r.outer], tuple(remap[h] for h in r.holes), r.area_px, r.bbox_px)
+                            for r in keep),
+                      cs.rejected)
+
+
+def _wall_warnings(ue: UpperEdges, levels: GreyLevels, geo: Geometry) -> list[str]:
+    """What the upper-edge stage's walls say about the thickness used."""
+    out = []
+    if ue.thickness_check is not None and ue.thickness_check.get("consistent") is False:
+        out.append(
+            f"the walls seen in the image fit a thickness of about {ue.thickness_check['estimated_mm']:.1f} mm, "
+            f"not the {geo.T:g} mm used: check the thickness (dimensions may be off)"
+        )
+    if levels.polarity == "bright_on_dark" and geo.T > 0:
+        out.append("front-lit part: the thickness is not checked against the walls (a front light shows them by its "
+                   "angle, not by the part's thickness)")
+    return out
+
+
+def _assemble(results, cs, g, levels, ue, geo, opt, T, source, method, timings, warnings) -> MeasurementResult:
+    """The measurement's record: the largest part (``results[0]``) at the top level,
+    every part in ``parts``."""
+    main = results[0]
     ev = main.evaluation
     return MeasurementResult(
         units="mm" if geo.mm_mode else "px",
@@ -945,7 +968,7 @@ def measure_part_with(edge_model: EdgeModel, image, *, camera=None, plane=None, 
         dimensions=list(main.dimensions),
         verdict=None if ev is None else ev.verdict,
         timings_ms=timings,
-        method=opt.method if edge_model is upper_edges else getattr(edge_model, "method", edge_model.__name__),
+        method=method,
         level=levels.level if not levels.inverted else _original_level(g, levels.level),
         warnings=warnings,
         alignment=None if ev is None else ev.alignment,
