@@ -14,7 +14,7 @@ import pytest
 from service_helpers import backlit_part, encode, wait_status
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "core"))
-calib_scenes = pytest.importorskip("calib_scenes", reason="needs the calibration test scenes (tests/core)")
+import calib_scenes  # noqa: E402  (tests/core, put on the path above)
 
 
 def test_calibrate_activate_measure_in_mm_over_http(live_server_factory):

@@ -48,7 +48,8 @@ def _match_circles(result: dict, truth):
 
 
 def _capture_and_measure(tmp_path, scene, heights):
-    measure_part = pytest.importorskip("sheetgauge.core.pipeline").measure_part
+    from sheetgauge.core.pipeline import measure_part
+
     sim, cam, station = _station(tmp_path, scene)
     try:
         rec = _laser_record(station, cam, scene, heights)

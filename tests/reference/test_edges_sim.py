@@ -7,9 +7,8 @@ import numpy as np
 import pytest
 
 from reference.edges import curvature_bias_px, detect_edges
+from sheetgauge import sim
 from sheetgauge.core.fitting import fit_circle
-
-sim = pytest.importorskip("sheetgauge.sim")
 
 
 def _hole_errors(img, truth):
