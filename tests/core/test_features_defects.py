@@ -212,7 +212,8 @@ def test_slot_with_a_speck_is_one_slot():
     assert s.axis_angle_deg == pytest.approx(20.0, abs=0.1)
     assert len(f.defects) == 1 and f.defects[0].n_points == len(side)
     assert f.defects[0].depth_px == pytest.approx(2.0, abs=0.1)
-    assert f.defects[0].kind == "speck" if f.defects[0].depth_px >= 0.35 * f.defects[0].length_px else "burr"
+    d = f.defects[0]
+    assert d.kind == ("speck" if d.depth_px >= 0.35 * d.length_px else "burr"), d
     assert len(f.lines) == 2 and len(f.arcs) == 2
     for a in f.arcs:
         assert a.fit.radius == pytest.approx(8.0, abs=0.05)

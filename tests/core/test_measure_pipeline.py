@@ -76,8 +76,10 @@ def test_thin_part_mm_dimensions_match_truth(station):
         assert abs(c["diameter"] - tc[name].diameter_mm) < 0.008
     l5 = [d for d in r.dimensions if d.kind == "line_distance" and abs(d.value - 70) < 1]
     assert len(l5) >= 1 and abs(l5[0].value - 70.0) < 0.01
-    # every automatic dimension has a standard uncertainty
-    assert all(d.uncertainty is not None and d.uncertainty >= 0 for d in r.dimensions if d.kind != "extent")
+    # every automatic dimension has a standard uncertainty: above the edge fit's alone
+    # (calibration and wall terms add to it) and far below the tolerances it decides
+    us = [(d.name, d.uncertainty, d.u_fit) for d in r.dimensions if d.kind != "extent"]
+    assert us and all(u is not None and uf is not None and uf <= u < 0.01 for _, u, uf in us), us
 
 
 def test_thick_part_hole_uses_far_wall_upper_edge(thick):

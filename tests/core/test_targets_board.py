@@ -49,4 +49,5 @@ def test_board_rules():
     g = CircleGridLayout(3, 4, 20.0, 10.0)
     assert TargetSpec.from_dict(g.target_json()).n_points == 12
     assert g.png(50).shape == (int(np.ceil((2 * 20 + 40) / (25.4 / 50))), int(np.ceil((3 * 20 + 40) / (25.4 / 50))))
-    assert ET.fromstring(g.svg()) is not None
+    svg = ET.fromstring(g.svg())
+    assert len([e for e in svg.iter() if e.tag.endswith("circle")]) == 12  # one circle per dot
