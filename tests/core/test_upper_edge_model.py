@@ -94,3 +94,21 @@ def test_double_step_model_finds_the_lower_edge_under_a_narrow_crescent():
 def test_curvature_helper():
     # a hole (centre of curvature on the bright side, kappa_m < 0) is pushed outward
     assert curvature_correction(np.array([-0.1]), 0.9)[0] == pytest.approx(0.5 * 0.81 * 0.1)
+
+
+def test_wall_share_standard_error_is_its_spread_over_fresh_noise():
+    # a merged double step (bright | wall 0.3 of the way | dark, 1.2 px crescent) on
+    # many rows: the pooled wall share's reported se against its spread over 16 images
+    lower, delta = 18.3, 1.2
+    ys = np.arange(5, 195) + 0.37
+    q = np.column_stack([np.full(len(ys), 19.0), ys])
+    m = np.tile([1.0, 0.0], (len(ys), 1))
+    t = np.tile([0.0, 1.0], (len(ys), 1))
+    w, se = [], []
+    for seed in range(16):
+        img = _render_profile([lower, lower + delta], [220.0, 80.0, 20.0], 0.9, n=200, seed=seed, noise=2.0)
+        f = fit_edge_profiles(img, q, m, t, np.full(len(ys), delta), sigma_px=np.hypot(0.9, 1 / np.sqrt(12)))
+        w.append(f.wall_share)
+        se.append(f.wall_share_se)
+    ratio = np.std(w, ddof=1) / np.median(se)
+    assert 0.6 < ratio < 1.6, ratio

@@ -507,6 +507,21 @@ def _vertex(x: np.ndarray, e: np.ndarray) -> float:
     return float(np.clip(-c[1] / (2 * c[0]), x[i - 1], x[i + 1]))
 
 
+def _distinct_pixels(shape, q, m, t, s_lo, s_hi, step, lateral) -> int:
+    """How many distinct pixels the profiles of the points ``q`` sample (as
+    :func:`_gather` picks them: the nearest pixel of each step along the normal and to
+    each side): the independent noise samples a pooled fit over them rests on."""
+    h, w = shape
+    ns = int(np.ceil((s_hi - s_lo).max() / step)) + 1
+    s_nom = s_lo[:, None] + np.arange(ns)[None, :] * step
+    inside = (s_nom <= s_hi[:, None] + 1e-9)[:, :, None]
+    L = np.asarray(lateral, dtype=np.float64)[None, None, :]
+    ix = np.rint(q[:, None, None, 0] + s_nom[:, :, None] * m[:, None, None, 0] + L * t[:, None, None, 0]).astype(np.int64)
+    iy = np.rint(q[:, None, None, 1] + s_nom[:, :, None] * m[:, None, None, 1] + L * t[:, None, None, 1]).astype(np.int64)
+    ok = inside & (ix >= 0) & (ix < w) & (iy >= 0) & (iy < h)
+    return int(np.unique((iy * w + ix)[ok]).size)
+
+
 def _vertex_value(x: np.ndarray, e: np.ndarray) -> float:
     """The minimum value of a sampled curve (parabola through the best three)."""
     i = int(np.argmin(e))
@@ -670,10 +685,15 @@ def fit_edge_profiles(
             wall_grey = dk + f_hat * (br - dk)
             wall_share = float(f_hat)
             # its standard error from the curvature of the pooled residual (profile
-            # likelihood; e is a sum of per-point mean squares, so the noise is e/n)
+            # likelihood): e is a sum of per-point mean squares, so one sample's noise
+            # is e/n; the samples are the pixels, each taken by ~k samples (the 0.7 px
+            # steps, the lateral pair shared with the neighbouring points), so the
+            # likelihood's curvature is that of the sum over the distinct pixels:
+            # var = (e/n) / (c n_pix / n) = e / (c n_pix)
             cq = np.polyfit(fs2, e2, 2)
             if cq[0] > 0:
-                wall_share_se = float(np.sqrt(max(float(e2.min()), 0.0) / len(idx) / cq[0]))
+                n_pix = _distinct_pixels(img.shape[:2], q[idx], m[idx], t[idx], s_lo[idx], s_hi[idx], step, lateral)
+                wall_share_se = float(np.sqrt(max(float(e2.min()), 0.0) / (cq[0] * max(n_pix, 1))))
         Gv = np.full(int(two.sum()), float(wall_grey))
         r = _solve(y[two], s[two], wgt[two], delta[two], two[two], sigma[two], Gv,
                    search=search, iters=iters, sigma_free=False)
