@@ -89,3 +89,101 @@ def test_minimax_on_the_filtered_profile_is_not_inflated_by_noise():
     assert 0 < rf - 10.0 < 0.004 and 0 < 10.0 - ri < 0.004
     # the filter's noise gain: sqrt(31 / 2000)
     assert filtered_rim(P, (0.0, 0.0), 10.0, 15)[1] == pytest.approx(np.sqrt(31 / 2000))
+
+
+def _noisy_rim(rng, R=8.0, n=300, sigma=0.005, rho=0.0):
+    """A true circle of radius R about the origin, its rim's radial noise sigma (an
+    AR(1) sequence round the rim with lag-one correlation rho)."""
+    th = np.sort(rng.uniform(-np.pi, np.pi, n))
+    w = rng.normal(0.0, sigma, n)
+    e = np.empty(n)
+    e[0] = w[0]
+    for i in range(1, n):
+        e[i] = rho * e[i - 1] + np.sqrt(1.0 - rho * rho) * w[i]
+    r = R + e
+    return np.column_stack([r * np.cos(th), r * np.sin(th)]), th
+
+
+def test_minimax_noise_bias_predicts_the_filtered_fits_bias_and_spread():
+    # 60 round rims with 5 um white noise: the 15 UPR MCC reads large, the MIC small,
+    # by what minimax_noise_bias computes from the angles and the noise alone
+    from sheetgauge.core.form import minimax_noise_bias
+
+    rng = np.random.default_rng(7)
+    for fit, sign in (("mcc", 1.0), ("mic", -1.0)):
+        errs, pred = [], []
+        for i in range(60):
+            P, th = _noisy_rim(rng)
+            c = fit_circle(P, max_rounds=0)
+            _, r = circle_by_fit(fit, P, c.center, c.radius, upr=15)
+            errs.append(r - 8.0)
+            if i < 4:  # the rims' angles differ, not their statistics
+                pred.append(minimax_noise_bias(fit, th, 0.005, 15))
+        errs = np.array(errs)
+        bias = float(np.mean([p[0] for p in pred]))
+        sd = float(np.mean([p[1] for p in pred]))
+        assert sign * bias > 0.0015  # well above the filtered noise's sd / sqrt(60)
+        assert np.mean(errs) == pytest.approx(bias, abs=3 * errs.std(ddof=1) / np.sqrt(len(errs)))
+        assert errs.std(ddof=1) == pytest.approx(sd, rel=0.3)
+
+
+def _ar1_band_gain(rho, n, ks):
+    """The amplitude gain of an AR(1) noise (lag-one correlation rho between neighbours,
+    unit marginal variance) over white noise of the same scatter, at the harmonics ks of
+    n points at sorted uniform random angles: the angle from a point to its j-th
+    neighbour is a Gamma(j, n / 2 pi) step, E cos(k step) = Re (1 - i w)^-j with
+    w = 2 pi k / n, so the power gain is sum_j rho^|j| Re (1 - i w)^-|j|
+    = 1 + 2 rho (1 - rho) / ((1 - rho)^2 + w^2)."""
+    w = 2 * np.pi * np.asarray(ks, dtype=float) / n
+    return float(np.sqrt(np.mean(1 + 2 * rho * (1 - rho) / ((1 - rho) ** 2 + w**2))))
+
+
+def test_rim_noise_is_the_noise_power_in_the_filters_band():
+    # white noise: its sigma; AR(1) noise with rho = 0.6 has (1 + rho)/(1 - rho) = 4 times
+    # the power at the lowest harmonics and ~3.2 at the 16th-30th of 600 points (the band
+    # rim_noise measures): ~1.8 times the sigma in amplitude, though the points scatter
+    # by sigma
+    from sheetgauge.core.form import rim_noise
+
+    assert _ar1_band_gain(0.6, 600, range(16, 31)) == pytest.approx(1.79, abs=0.01)
+    rng = np.random.default_rng(3)
+    for rho in (0.0, 0.6):
+        est = [rim_noise(_noisy_rim(rng, n=600, rho=rho)[0], (0.0, 0.0), 8.0, 15) for _ in range(20)]
+        gain = _ar1_band_gain(rho, 600, range(16, 31))
+        assert np.median([e[0] for e in est]) == pytest.approx(0.005 * gain, rel=0.1)
+
+
+def test_rim_noise_correlation_is_the_lag_one_correlation_round_the_rim():
+    # the high-pass below 2K lowers the residuals' own lag-one correlation; the
+    # estimate undoes it (600 points: its sampling sd ~0.04-0.06). Where the AR(1)
+    # model does not describe a rim's residuals (their lag-two correlation) it gives 0,
+    # the flat noise: now and then a strongly correlated rim (1 in 10 here at 0.8)
+    from sheetgauge.core.form import rim_noise_correlation
+
+    rng = np.random.default_rng(5)
+    for rho in (0.0, 0.5, 0.8):
+        est = [rim_noise_correlation(_noisy_rim(rng, n=600, rho=rho)[0], (0.0, 0.0), 8.0, 15) for _ in range(10)]
+        assert np.median(est) == pytest.approx(rho, abs=0.05)
+        assert sum(e == 0.0 for e in est) <= (10 if rho == 0.0 else 2)
+
+
+def test_refit_circles_reports_the_minimax_diameter_less_its_noise_bias():
+    # the corrected MCC and MIC radii of noisy round rims are unbiased, their
+    # standard error their spread (the uncorrected ones sit ~4 sd out); the noise is
+    # correlated between neighbouring points (AR(1), rho 0.5): inside the filter's band
+    # it has ~1.1 times the amplitude it has just above it, where its level is measured,
+    # and a white noise at that level would leave ~1/6 of the bias in
+    from sheetgauge.core.form_checks import refit_circles
+
+    rng = np.random.default_rng(11)
+    for fit in ("mcc", "mic"):
+        errs, se = [], []
+        for _ in range(30):
+            P, _ = _noisy_rim(rng, n=400, rho=0.5)
+            c = fit_circle(P, max_rounds=0)
+            f = refit_circles(fit, [c], ("C1",), {"C1": P})[0]
+            errs.append(f.radius - 8.0)
+            se.append(f.radius_se)
+        errs = np.array(errs)
+        assert abs(np.mean(errs)) < 3 * errs.std(ddof=1) / np.sqrt(len(errs))
+        assert errs.std(ddof=1) == pytest.approx(np.median(se), rel=0.35)

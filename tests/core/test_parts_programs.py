@@ -396,7 +396,10 @@ def test_slot_arc_line_profile_and_circle_fits_through_the_program(station):
         assert p["value"] == pytest.approx(2 * max(abs(p["max_mm"]), abs(p["min_mm"])), abs=1e-6)
         assert p["n_points"] > 20
     ls, mcc, mic = (by[n]["value"] for n in ("d_ls", "d_mcc", "d_mic"))
-    assert mic < ls < mcc and all(abs(v - 10.0) < 0.04 for v in (ls, mcc, mic))
+    assert all(abs(v - 10.0) < 0.04 for v in (ls, mcc, mic))
+    # a round hole: its minimax diameters, less their filtered noise's bias (the raw
+    # ones read mic < ls < mcc by construction), agree with the least-squares one
+    assert abs(mcc - ls) < 3 * by["d_mcc"]["u"] and abs(mic - ls) < 3 * by["d_mic"]["u"]
     assert by["d_mcc"]["fit"] == "mcc" and "fit" not in by["d_ls"]
     assert all(by[n]["u"] > 0 for n in by)
 

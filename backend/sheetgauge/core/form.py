@@ -22,7 +22,17 @@ extreme noise (about ``+2.5σ`` for MCC, ``-2.5σ`` for MIC on a thousand points
 as ISO 12181-2 prescribes, the profile is filtered first: the radial profile about the
 least-squares circle low-passed to 15 undulations per revolution
 (:func:`filtered_rim`, the cut-off of ``core.features``' filtered roundness), whose
-noise is ``sqrt((2K+1)/N)`` of a point's.
+noise is ``sqrt((2K+1)/N)`` of a point's. The filter leaves a bias: the extreme of the
+filtered noise (a random trigonometric polynomial of degree K round the turn) lies
+about one to two of its standard deviations out, so a round rim's MCC still reads
+large and its MIC small. As GUM (JCGM 100 sec. 3.2.4) asks of a known systematic
+effect, it is corrected, not left in: :func:`minimax_noise_bias` computes the
+expected bias and the spread of the minimax radius from the rim's own angles, its
+point noise and the filter, by drawing the noise (a seeded Monte Carlo of the
+linearised fit, JCGM 101), and the value is reported less the bias, with the spread
+and the correction's own sampling error as its edge-noise uncertainty. The
+correction is the bias a round rim has; a rim whose form deviation is well above the
+noise has its extremes set by the form, and a smaller bias.
 
 Profile of a line (ISO 1101 sec. 18.5, without datums: the element in its best-fit
 position; here in the part's alignment to the drawing): the measured points along a
@@ -38,7 +48,8 @@ import numpy as np
 from scipy.optimize import linprog
 
 __all__ = ["MinimaxCircle", "minimum_circumscribed_circle", "maximum_inscribed_circle", "circle_by_fit",
-           "LineProfile", "line_profile", "CIRCLE_FITS", "filtered_rim"]
+           "LineProfile", "line_profile", "CIRCLE_FITS", "filtered_rim", "minimax_noise_bias", "rim_noise",
+           "rim_noise_correlation"]
 
 CIRCLE_FITS = ("ls", "mcc", "mic")
 _TOL_MM = 1e-10
@@ -108,6 +119,35 @@ def maximum_inscribed_circle(xy, center0=None) -> MinimaxCircle:
 _PROFILE_SAMPLES = 720
 
 
+def _harmonics(n_points: int, upr: int) -> int:
+    """The filter's highest harmonic K: ``upr``, at most one per 16 points, at least 1."""
+    return int(max(1, min(upr, n_points // 16)))
+
+
+def _trig_basis(t: np.ndarray, K: int) -> np.ndarray:
+    k = np.arange(1, K + 1)
+    return np.column_stack([np.ones_like(t), np.cos(t[:, None] * k), np.sin(t[:, None] * k)])
+
+
+def _linear_minimax(rho: np.ndarray, n: np.ndarray, outer: bool) -> np.ndarray:
+    """Per column ``j`` of ``rho`` (samples, draws): ``min_δ max_i (ρ_ij - n_i·δ)``
+    (``outer``; else ``max_δ min_i``), one linear programme in ``(δ_j, R_j)`` for all
+    the draws together (block-diagonal and sparse: one HiGHS call)."""
+    from scipy.sparse import block_diag, csr_matrix
+
+    sgn = 1.0 if outer else -1.0
+    m, k = rho.shape
+    blk = csr_matrix(np.column_stack([-sgn * n, -sgn * np.ones(m)]))
+    A = block_diag([blk] * k, format="csr")
+    cost = np.tile([0.0, 0.0, sgn], k)
+    bound = 10.0 * float(np.abs(rho).max()) + 1e-12
+    r = linprog(cost, A_ub=A, b_ub=(-sgn * rho).T.ravel(), bounds=[(-bound, bound), (-bound, bound), (None, None)] * k,
+                method="highs")
+    if not r.success:
+        raise ValueError(f"minimax noise: {r.message}")
+    return r.x.reshape(k, 3)[:, 2]
+
+
 def filtered_rim(xy, center, radius, upr: int) -> tuple[np.ndarray, float]:
     """The rim's radial profile about the least-squares circle low-passed to ``upr``
     undulations per revolution (a least-squares Fourier series, ISO 12181-2's filter;
@@ -119,16 +159,138 @@ def filtered_rim(xy, center, radius, upr: int) -> tuple[np.ndarray, float]:
     v = P - c
     th = np.arctan2(v[:, 1], v[:, 0])
     res = np.linalg.norm(v, axis=1) - float(radius)
-    K = int(max(1, min(upr, len(P) // 16)))
-    k = np.arange(1, K + 1)
-
-    def basis(t):
-        return np.column_stack([np.ones_like(t), np.cos(t[:, None] * k), np.sin(t[:, None] * k)])
-
-    coef, *_ = np.linalg.lstsq(basis(th), res, rcond=None)
+    K = _harmonics(len(P), upr)
+    coef, *_ = np.linalg.lstsq(_trig_basis(th, K), res, rcond=None)
     ts = np.linspace(-np.pi, np.pi, _PROFILE_SAMPLES, endpoint=False)
-    rs = float(radius) + basis(ts) @ coef
+    rs = float(radius) + _trig_basis(ts, K) @ coef
     return c + rs[:, None] * np.column_stack([np.cos(ts), np.sin(ts)]), float(np.sqrt((2 * K + 1) / len(P)))
+
+
+def rim_noise(xy, center, radius, upr: int) -> tuple[float, float]:
+    """The white-noise level that has the rim's noise power in the filter's band, and
+    its relative standard error: from the radial residuals' Fourier coefficients just
+    above the band (harmonics ``K+1 .. 2K``, which the filter rejects), each divided by
+    the variance a unit white noise gives it at these angles (``diag (BᵀB)⁻¹``):
+    ``σ² = mean(a_k² / v_k)``, relative standard error ``1/sqrt(4K)`` of σ (a mean of
+    2K squared normals). Neighbouring edge points share pixels, so their noise is
+    correlated and its power at low harmonics is above what the points' scatter says
+    (a 60 mm hole on the 8 MP station: about 1.9 times in amplitude); the band next to
+    the cut-off measures it where it matters."""
+    P = _points(xy)
+    v = P - np.asarray(center, dtype=np.float64)
+    th = np.arctan2(v[:, 1], v[:, 0])
+    res = np.linalg.norm(v, axis=1) - float(radius)
+    K = _harmonics(len(P), upr)
+    pinv = np.linalg.pinv(_trig_basis(th, 2 * K))  # (4K + 1, N)
+    nxt = np.r_[1 + K: 1 + 2 * K, 1 + 3 * K: 1 + 4 * K]  # the cos and sin of K+1 .. 2K
+    coef = pinv[nxt] @ res
+    var1 = np.sum(pinv[nxt] ** 2, axis=1)
+    return float(np.sqrt(np.mean(coef**2 / var1))), float(1.0 / np.sqrt(4.0 * K))
+
+
+# draws of the minimax fit's noise (its bias's sampling error is sd / sqrt(draws))
+MINIMAX_DRAWS = 48
+# the drawn profiles are sampled this often round the turn: at 15 UPR a 1° step misses
+# a peak by < 1 % of the top harmonic's amplitude (the 720 of the fit itself: 0.2 %)
+_NOISE_SAMPLES = 360
+
+
+def _ar1_gain(rho: float, w: np.ndarray) -> np.ndarray:
+    """The power spectrum of a unit-variance AR(1) sequence (lag-one correlation
+    ``rho``) at the frequencies ``w`` (rad per point), relative to white noise's."""
+    return (1.0 - rho * rho) / (1.0 - 2.0 * rho * np.cos(w) + rho * rho)
+
+
+def rim_noise_correlation(xy, center, radius, upr: int) -> float:
+    """The lag-one correlation of the rim's radial noise between neighbouring points
+    round the rim (an AR(1) model of it: neighbouring edge points share pixels).
+
+    From the residuals about the Fourier series to ``2K`` (the form is below that):
+    their circular lag-one autocorrelation ``r̂₁``, round the rim in angle order. The
+    high-pass has removed the harmonics to ``2K``, where a correlated noise has most
+    of its power, so ``r̂₁`` is below ``ρ``: ``ρ`` solves ``r̂₁ = Σ g(ω) cos ω / Σ g(ω)``
+    over the harmonics kept (``g`` the AR(1) spectrum, ``ω = 2πk/N``, the points taken
+    as evenly spaced). The model is used only where it describes the residuals: the
+    lag-two autocorrelation it then predicts must be the measured one within
+    ``3/sqrt(N)`` (3 times its sampling error), and ``ρ`` inside ``±0.95``; else 0,
+    the noise taken flat across the band at its level just above (the simulated 8 MP
+    station's small holes, ~150 points, mostly have a residual of lag one ~0.1 and
+    lag two ~-0.45: no AR(1))."""
+    from scipy.optimize import brentq
+
+    P = _points(xy)
+    v = P - np.asarray(center, dtype=np.float64)
+    th = np.arctan2(v[:, 1], v[:, 0])
+    res = np.linalg.norm(v, axis=1) - float(radius)
+    N = len(P)
+    K = _harmonics(N, upr)
+    B = _trig_basis(th, 2 * K)
+    r = (res - B @ np.linalg.lstsq(B, res, rcond=None)[0])[np.argsort(th)]
+    rr = max(float(r @ r), 1e-300)
+    r1, r2 = float(r @ np.roll(r, 1) / rr), float(r @ np.roll(r, 2) / rr)
+    k = np.arange(N)
+    w = 2.0 * np.pi * k[(k > 2 * K) & (k < N - 2 * K)] / N
+
+    def model(rho, lag=1):
+        g = _ar1_gain(rho, w)
+        return float(g @ np.cos(lag * w) / g.sum())
+
+    lo, hi = -0.95, 0.95
+    if not model(lo) < r1 < model(hi):
+        return 0.0
+    rho = float(brentq(lambda x: model(x) - r1, lo, hi, xtol=1e-6))
+    return rho if abs(model(rho, 2) - r2) <= 3.0 / np.sqrt(N) else 0.0
+
+
+def minimax_noise_bias(fit: str, angles, sigma: float, upr: int, *, rho: float = 0.0, draws: int = MINIMAX_DRAWS,
+                       seed: int = 0) -> tuple[float, float]:
+    """(bias, standard deviation) of the radius of the minimax circle ``fit`` (``"mcc"``
+    or ``"mic"``) of a round rim measured at the point ``angles`` (rad, about its
+    centre), its profile filtered to ``upr`` undulations per revolution
+    (:func:`filtered_rim`). The rim's radial noise: ``sigma`` the white-noise level of
+    its power just above the filter's band (:func:`rim_noise`, harmonics ``K+1 ..
+    2K``), ``rho`` its lag-one correlation between neighbouring points round the rim
+    (:func:`rim_noise_correlation`; 0: independent points, ``sigma`` their scatter).
+
+    Linearised (the noise ≪ the radius): the filtered rim is the true circle plus
+    ``ρ(φ) = B(φ) B⁺ e``, ``e`` the points' noise, ``B`` the Fourier basis to K; the
+    noise is drawn round the rim in angle order as an AR(1) sequence, its variance
+    scaled so that its expected power at ``K+1 .. 2K`` is ``sigma²`` (a correlated
+    noise has more power inside the band than there: the draws carry its spectrum,
+    not a white level). The minimax radius is ``R + min_δ max_φ (ρ(φ) - n(φ)·δ)``
+    (MCC; ``max_δ min_φ`` for the MIC), a 3-variable linear programme per draw
+    (``draws`` of them, seeded: the same rim gives the same correction)."""
+    from scipy.signal import lfilter
+
+    if fit not in ("mcc", "mic"):
+        raise ValueError(f"minimax fit must be 'mcc' or 'mic', got {fit!r}")
+    th = np.sort(np.asarray(angles, dtype=np.float64).ravel())
+    if sigma <= 0 or len(th) < 3:
+        return 0.0, 0.0
+    N = len(th)
+    rho = float(np.clip(rho, -0.95, 0.95))
+    K = _harmonics(N, upr)
+    # the unit AR(1) noise's power at K+1 .. 2K, per unit white: p_k^T R p_k / p_k^T p_k,
+    # R_ij = rho^|i-j| (its terms to where rho^j < 1e-9)
+    pinv2 = np.linalg.pinv(_trig_basis(th, 2 * K))
+    p = pinv2[np.r_[1 + K: 1 + 2 * K, 1 + 3 * K: 1 + 4 * K]]
+    pp = np.sum(p * p, axis=1)
+    acc = pp.copy()
+    if rho != 0.0:
+        for j in range(1, min(N, int(np.ceil(np.log(1e-9) / np.log(abs(rho)))) + 1)):
+            acc += 2.0 * rho**j * np.sum(p[:, j:] * p[:, :-j], axis=1)
+    sd_point = float(sigma) / np.sqrt(max(float(np.mean(acc / pp)), 1e-12))
+    ts = np.linspace(-np.pi, np.pi, _NOISE_SAMPLES, endpoint=False)
+    op = _trig_basis(ts, K) @ np.linalg.pinv(_trig_basis(th, K))  # (samples, N): points -> filtered profile
+    rng = np.random.default_rng(seed)
+    w = rng.normal(0.0, 1.0, (N, int(draws)))
+    c = np.sqrt(1.0 - rho * rho)
+    w[0] /= c  # the sequence stationary from its first point
+    e = lfilter([c], [1.0, -rho], w, axis=0) * sd_point
+    prof = op @ e  # (samples, draws)
+    n = np.column_stack([np.cos(ts), np.sin(ts)])
+    radii = _linear_minimax(prof, n, fit == "mcc")
+    return float(radii.mean()), float(radii.std(ddof=1))
 
 
 def circle_by_fit(fit: str, xy, ls_center, ls_radius, upr: int | None = None) -> tuple[np.ndarray, float]:

@@ -11,7 +11,17 @@ fits, measured from the matched features (``core.parts.evaluate_part`` wires the
   a one-sided tolerance (the zone width ``t``);
 * ``fit: "mcc" | "mic"`` of a round hole's dimensions: the minimax circle of its
   inlier rim points, their profile filtered to 15 UPR (ISO 12181-2), instead of the
-  least-squares one (``core.form``).
+  least-squares one, less the filtered noise's expected extreme-value bias
+  (``core.form.minimax_noise_bias``).
+
+A slot's length and width rest on the whole rim, part of which (where its wall is seen)
+is the lower edge at z = 0 and the rest the upper edge at z = T: a thickness error moves
+only the upper-edge points (each along its ray, ``-(X - N)/H``), a wall-grey error only
+the lower-edge ones (by ``-Δ`` along the normal), and a calibration error every point.
+So a slot's ``u`` is propagated through the stadium fit itself (:func:`stadium_gain`:
+the least-squares response of length and width to a normal shift of each rim point,
+``δθ = -(JᵀJ)⁻¹ Jᵀ δr``), the points' own displacements per error component
+(:class:`SlotRim`), not through two end points moved as if both were upper edges.
 
 Uncertainty as for every length (``core.dimensions``): the fits' standard errors
 (slots: the stadium fit's; arcs: the circle fit's; a minimax circle: one filtered rim
@@ -26,14 +36,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from .dimensions import Dimension, UncertaintyModel, g_diameter, g_distance, point_noise, profile_u_cal
 from .features import FORM_UPR
-from .form import circle_by_fit, filtered_rim, line_profile
+from .form import (MINIMAX_DRAWS, circle_by_fit, filtered_rim, line_profile, minimax_noise_bias, rim_noise,
+                   rim_noise_correlation)
 
-__all__ = ["check_form_dimension", "refit_circles", "scaled_about_centroid"]
+__all__ = ["check_form_dimension", "refit_circles", "scaled_about_centroid", "SlotRim", "slot_rim", "stadium_gain"]
 
 # a line profile needs this many points along its element
 MIN_PROFILE_POINTS = 5
@@ -51,7 +63,14 @@ def scaled_about_centroid(xy, factor: float) -> np.ndarray:
 
 def refit_circles(fit: str, fits: list, ids: tuple, rims: dict) -> list:
     """The measured CircleFits replaced by their minimax circles (``fit``) from their
-    rim points; the centre's and radius's standard errors one rim point's noise."""
+    rim points, the radius less the filtered noise's expected bias
+    (``core.form.minimax_noise_bias`` at the rim's angles, its noise level just above
+    the filter's band, ``core.form.rim_noise``, and its correlation between
+    neighbouring points, ``core.form.rim_noise_correlation``: correlated edge noise
+    has more power inside the band than above it); the radius's standard error the
+    minimax radius's spread under that noise with the correction's own uncertainty
+    (its Monte Carlo sampling error and the noise level's), the centre's one filtered
+    rim point's noise at the band's level (the minimax circle rests on a few of them)."""
     out = []
     for f, cid in zip(fits, ids):
         P = rims.get(cid)
@@ -59,11 +78,102 @@ def refit_circles(fit: str, fits: list, ids: tuple, rims: dict) -> list:
             out.append(f)
             continue
         c, r = circle_by_fit(fit, P, f.center, f.radius, upr=FORM_UPR)
-        # one filtered rim point's noise: the minimax circle rests on a few of them
-        s = point_noise(P) * filtered_rim(P, f.center, f.radius, FORM_UPR)[1]
-        out.append(dataclasses.replace(f, center=np.asarray(c), radius=float(r), center_se=np.array([s, s]),
-                                       radius_se=s, cov=np.diag([s * s, s * s, s * s])))
+        v = np.asarray(P, dtype=np.float64) - np.asarray(f.center, dtype=np.float64)
+        sigma, sigma_rel_se = rim_noise(P, f.center, f.radius, FORM_UPR)
+        rho = rim_noise_correlation(P, f.center, f.radius, FORM_UPR)
+        bias, sd = minimax_noise_bias(fit, np.arctan2(v[:, 1], v[:, 0]), sigma, FORM_UPR, rho=rho)
+        # the spread, the correction's Monte Carlo error, and its error through the
+        # estimated noise level (the bias is proportional to it)
+        u_r = math.sqrt(sd * sd * (1.0 + 1.0 / MINIMAX_DRAWS) + (bias * sigma_rel_se) ** 2)
+        s = sigma * filtered_rim(P, f.center, f.radius, FORM_UPR)[1]
+        out.append(dataclasses.replace(f, center=np.asarray(c), radius=float(r) - bias, center_se=np.array([s, s]),
+                                       radius_se=u_r, cov=np.diag([s * s, s * s, u_r * u_r])))
     return out
+
+
+@dataclass(frozen=True)
+class SlotRim:
+    """A measured slot's rim for its uncertainty: the plane points ``xy`` (N, 2; mm),
+    how each moves per mm of thickness error ``height_disp`` (N, 2; mm/mm: along its ray
+    on the upper face, 0 where the boundary is the lower edge) and per unit error of
+    the wall's share ``wall_shift`` (N,; mm along the outward normal: ``-Δ`` where the
+    wall is seen, 0 elsewhere)."""
+
+    xy: np.ndarray
+    height_disp: np.ndarray
+    wall_shift: np.ndarray
+
+
+def slot_rim(xy, plane, *, lower, thick: bool, up_px=None, material_normal_px=None, visible=None, delta_px=None,
+             scale: float = 1.0) -> SlotRim:
+    """A :class:`SlotRim` from a slot contour's valid points: ``xy`` plane points (mm),
+    ``lower`` the points whose boundary is the lower edge (the wall seen), ``plane`` the
+    measurement plane (its nadir and camera height); ``thick``: the points are at the
+    part's upper face (T > 0). The wall's share moves the visible points by ``-Δ``
+    (``delta_px`` × ``scale`` mm/px) along the material normal ``material_normal_px``
+    (its sign against the outward direction taken from ``up_px``), as
+    ``core.pipeline``'s circles."""
+    P = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    low = np.asarray(lower, dtype=bool)
+    hd = np.zeros_like(P)
+    if thick:
+        hd = -(P - plane.nadir_plane_xy()) / plane.camera_height_mm
+        hd[low] = 0.0
+    ws = np.zeros(len(P))
+    if visible is not None and up_px is not None and material_normal_px is not None and delta_px is not None:
+        U = np.asarray(up_px, dtype=np.float64).reshape(-1, 2)
+        out = U - U.mean(axis=0)  # outward from the centroid: a slot is convex
+        sgn = np.sign(np.einsum("ij,ij->i", np.asarray(material_normal_px, dtype=np.float64), out))
+        ws = -np.where(np.asarray(visible, bool), np.asarray(delta_px, dtype=np.float64), 0.0) * sgn * scale
+    return SlotRim(P, hd, ws)
+
+
+def stadium_gain(xy, center, axis, length: float, width: float) -> tuple[np.ndarray, np.ndarray]:
+    """How a least-squares stadium's (length, width) respond to a shift of each point
+    along its outward normal: (2, N) gains and the (N, 2) normals.
+
+    The stadium: the segment ``c ± a u`` (``a = (length - width)/2``, ``u`` the unit
+    ``axis``) widened by ``R = width/2``; a point's residual ``r_i = |p_i - q_i| - R``,
+    ``q_i`` its nearest point of the segment. Parameters ``θ = (cx, cy, φ, a, R)``,
+    ``∂r_i/∂θ = -n_i·∂q_i/∂θ`` (``∂q/∂c = I``, ``∂q/∂φ = t_i u⊥``, ``∂q/∂a = ±u`` on
+    the end caps) and ``∂r_i/∂R = -1``. Shifted residuals ``δr`` move the fit by
+    ``δθ = -(JᵀJ)⁻¹ Jᵀ δr`` (Gauss–Newton at the optimum); ``length = 2a + 2R``,
+    ``width = 2R``. The end caps' correlation (a shared radius, centre and axis) is
+    in ``J``, not assumed away."""
+    P = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    c = np.asarray(center, dtype=np.float64)
+    u = np.asarray(axis, dtype=np.float64) / max(float(np.hypot(*axis)), 1e-12)
+    v = np.array([-u[1], u[0]])
+    a = max(0.5 * (float(length) - float(width)), 0.0)
+    t = (P - c) @ u
+    tc = np.clip(t, -a, a)
+    d = P - (c + tc[:, None] * u)
+    n = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+    cap = np.abs(t) >= a
+    J = np.column_stack([-n[:, 0], -n[:, 1], -(n @ v) * tc, -(n @ u) * np.sign(t) * cap, -np.ones(len(P))])
+    dtheta = -np.linalg.pinv(J)  # (5, N): δθ per unit δr_i
+    return np.vstack([2.0 * dtheta[3] + 2.0 * dtheta[4], 2.0 * dtheta[4]]), n
+
+
+def _slot_u(model: UncertaintyModel, rim: SlotRim | None, c, axis, s: dict, which: int, value: float, u_fit: float,
+            wall_share_se: float, probe_e) -> float:
+    """A slot dimension's ``u``: the stadium fit's standard error, the wall grey's and
+    the calibration's and thickness's through the rim's own points (``which``: 0 the
+    length, 1 the width); without a rim or a covariance, the two probe points ``c ±
+    value/2 e`` as a plain distance."""
+    if rim is None or len(rim.xy) < 6:
+        g = g_distance(model, c - 0.5 * value * probe_e, c + 0.5 * value * probe_e)
+        return model.total(value, u_fit, g)
+    gain, n = stadium_gain(rim.xy, c, axis, float(s["length_mm"]), float(s["width_mm"]))
+    gw = gain[which]
+    u_wall = abs(float(gw @ rim.wall_shift)) * wall_share_se
+    uf = math.hypot(u_fit, u_wall)
+    if model.sensitivity is None:
+        g = g_distance(model, c - 0.5 * value * probe_e, c + 0.5 * value * probe_e)
+        return model.total(value, uf, g)
+    D = model.sensitivity.displacements(rim.xy, rim.height_disp)  # (N, 2, m)
+    g = gw @ np.einsum("nk,nkm->nm", n, D)
+    return model.total(value, uf, g)
 
 
 def _missing(pd, rule, why: str) -> Dimension:
@@ -79,13 +189,14 @@ def _to_plane(A, t, X) -> np.ndarray:
 def check_form_dimension(pd, part, A, t, model: UncertaintyModel, rule, more: dict) -> Dimension:
     gate = float(more.get("gate_mm", 2.0))
     if pd.kind in ("slot_width", "slot_length"):
-        return _slot(pd, part, A, t, model, rule, more.get("slots") or [], gate)
+        return _slot(pd, part, A, t, model, rule, more.get("slots") or [], gate, more.get("rims") or {},
+                     float(more.get("wall_share_se") or 0.0))
     if pd.kind == "arc_radius":
         return _arc(pd, part, A, t, model, rule, more.get("arcs") or [], gate)
     return _line_profile(pd, part, A, t, model, rule, more.get("outer"), gate, float(more.get("corner_gap_mm", 1.0)))
 
 
-def _slot(pd, part, A, t, model, rule, slots, gate) -> Dimension:
+def _slot(pd, part, A, t, model, rule, slots, gate, rims=None, wall_share_se: float = 0.0) -> Dimension:
     c1, c2, R = part.slot(pd.refs[0])
     cn = 0.5 * (c1 + c2)
     best = None
@@ -103,13 +214,13 @@ def _slot(pd, part, A, t, model, rule, slots, gate) -> Dimension:
     across = np.array([-axis[1], axis[0]])
     c = np.asarray(s["center_mm"], float)
     if pd.kind == "slot_width":
-        raw, u_fit, e = float(s["width_mm"]), float(s.get("width_mm_se") or 0.0), across
+        raw, u_fit, e, which = float(s["width_mm"]), float(s.get("width_mm_se") or 0.0), across, 1
     else:
-        raw, u_fit, e = float(s["length_mm"]), float(s.get("length_mm_se") or 0.0), axis
+        raw, u_fit, e, which = float(s["length_mm"]), float(s.get("length_mm_se") or 0.0), axis, 0
     value = model.corrected(raw)
-    g = g_distance(model, c - 0.5 * raw * e, c + 0.5 * raw * e)
+    u = _slot_u(model, (rims or {}).get(s.get("id")), c, axis, s, which, value, u_fit, wall_share_se, e)
     return Dimension(pd.name, value, pd.kind, (s.get("id", ""),), pd.nominal, pd.tol_lower, pd.tol_upper,
-                     uncertainty=model.total(value, u_fit, g), u_fit=u_fit, rule=rule)
+                     uncertainty=u, u_fit=u_fit, rule=rule)
 
 
 def _arc(pd, part, A, t, model, rule, arcs, gate) -> Dimension:

@@ -1480,7 +1480,7 @@ def evaluate_part(
 
     frames = _datum_frames(part, lines, line_match, A, t)
     more = {"rims": rims or {}, "slots": slots or [], "arcs": arcs or [], "outer": outer_xy, "gate_mm": gate_mm,
-            "corner_gap_mm": corner_gap_mm}
+            "corner_gap_mm": corner_gap_mm, "wall_share_se": wall[1] if wall else 0.0}
     dims = [_check_dimension(pd, part, circles, lines, match, ids, line_match, frames, A, t, model, wall, rule, height,
                              more)
             for pd in part.dimensions]

@@ -48,6 +48,7 @@ import scipy.spatial  # noqa: F401  (imported once here, not inside a timed stag
 from .camera import CameraModel, PlanePose, project_plane_points
 from .dimensions import Dimension, UncertaintyModel, auto_dimensions
 from .features import CircleFeature, ContourFeatures, RectFeature, SlotFeature, segment_contour
+from .form_checks import slot_rim
 from .fitting import FitError, fit_circle
 from .records import resolve_thickness
 from .regions import ContourSet, GreyLevels, NoRegionError, PartRegion, RegionError, find_parts, grey_image, grey_levels
@@ -321,7 +322,8 @@ class PartFeatures:
     rects: tuple[dict, ...] = ()
     # {circle id: (centre shift (2,), radius shift)} per mm of thickness error
     height_sens: dict = field(default_factory=dict)
-    # {circle id: its inlier rim points (mm)} (the minimax circle fits, core.form)
+    # {circle id: its inlier rim points (mm)} (the minimax circle fits, core.form);
+    # {slot id: its core.form_checks.SlotRim} (its length's and width's uncertainty)
     rims: dict = field(default_factory=dict)
     arc_fits: tuple = ()  # [(arc id, CircleFit)]
 
@@ -720,6 +722,11 @@ def part_features(region: PartRegion, cs: ContourSet, pts: EdgePoints, ue: Upper
         rec = feats.shape
         if isinstance(rec, SlotFeature):
             slots.append({"id": f"S{len(slots) + 1}", "contour_id": local, **rec.to_dict()})
+            if geo.mm_mode:  # its rim, for its length's and width's uncertainty (core.form_checks)
+                rims[slots[-1]["id"]] = slot_rim(
+                    xi[oki], geo.plane, lower=(ue.visible[sel] & np.isfinite(ue.lower_px[sel]).all(axis=1))[oki],
+                    thick=geo.T_proj > 0, up_px=ue.upper_px[sel][oki], material_normal_px=pts.m[sel][oki],
+                    visible=ue.visible[sel][oki], delta_px=ue.delta[sel][oki], scale=pp.scale)
         elif isinstance(rec, RectFeature):
             rects.append({"id": f"R{len(rects) + 1}", "contour_id": local, **rec.to_dict()})
         if kind == "hole" and feats.circle is None:
