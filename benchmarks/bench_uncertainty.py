@@ -20,8 +20,9 @@ share of the spread is sampled ``N_CAL`` times.
 Per dimension: the error ``e = value - truth`` over the draws, its standard
 deviation (observed), its mean (bias) and the median reported ``u``. The goal: observed
 sd within a factor 1.5 of ``u`` and |bias| below ``u``. True position: the per-axis
-deviations ``dx, dy`` of the centre in the datum frame against ``u/2`` (the zone
-diameter's u is twice the per-axis u). Outer profile: the RMS of the per-point
+deviations ``dx, dy`` of the centre in the datum frame against the per-axis u the
+product reports with them (``u_dx, u_dy``: the calibration moves a centre more along one
+axis than the other; the zone diameter's u is twice their RMS). Outer profile: the RMS of the per-point
 deviations against the reported per-point ``u``.
 
 Run: ``python benchmarks/bench_uncertainty.py`` (``--quick``: 2 calibrations x 3 draws;
@@ -148,13 +149,16 @@ def main() -> None:
             n += 1
             for d in r["dimensions"]:
                 kind = d["kind"] + (f" ({d['fit']})" if d.get("fit") else "")
-                row = rows.setdefault(d["name"], {"kind": kind, "e": [], "u": [], "dx": [], "dy": [], "uf": []})
+                row = rows.setdefault(d["name"], {"kind": kind, "e": [], "u": [], "dx": [], "dy": [], "uf": [],
+                                                  "ux": [], "uy": []})
                 if d["value"] is None:
                     continue
                 if d["kind"] == "position":
                     row["dx"].append(d["dx"])
                     row["dy"].append(d["dy"])
                     row["u"].append(d["u"] / 2.0)
+                    row["ux"].append(d.get("u_dx", d["u"] / 2.0))
+                    row["uy"].append(d.get("u_dy", d["u"] / 2.0))
                     row["uf"].append((u_fit[d["name"]] or 0.0) / 2.0)
                 elif d["name"] in truth.dimensions or d["name"] in more_truth:
                     row["e"].append(d["value"] - truth.dimensions.get(d["name"], more_truth.get(d["name"])))
@@ -171,13 +175,13 @@ def _report(rows, prof, n, n_cal, t_cal, t_meas, t_start) -> None:
     table, by_kind = [], {}
     for name, row in sorted(rows.items(), key=lambda it: (it[1]["kind"], it[0])):
         if row["kind"] == "position":
-            errs = [("x", np.array(row["dx"])), ("y", np.array(row["dy"]))]
+            errs = [("x", np.array(row["dx"]), row["ux"]), ("y", np.array(row["dy"]), row["uy"])]
         else:
-            errs = [("", np.array(row["e"]))]
-        for axis, e in errs:
+            errs = [("", np.array(row["e"]), row["u"])]
+        for axis, e, us in errs:
             if len(e) < 3:
                 continue
-            u = float(np.median(row["u"]))
+            u = float(np.median(us))
             sd, bias = float(np.std(e, ddof=1)), float(np.mean(e))
             ratio = sd / u if u > 0 else float("inf")
             ok = (1 / GOAL_RATIO <= ratio <= GOAL_RATIO) and abs(bias) < u

@@ -169,6 +169,8 @@ def test_position_finds_a_shifted_hole_in_the_datum_frame(station):
     pos = by[f"{name}.position"]
     assert pos["frame"] == "datums" and pos["value"] == pytest.approx(0.3, abs=0.02), pos
     assert pos["state"] == "fail" and by[f"{name}.diameter"]["state"] == "pass"
+    # the per-axis u of dx, dy: without a calibration covariance, both the zone's u / 2
+    assert pos["u_dx"] == pytest.approx(pos["u"] / 2, rel=1e-3) and pos["u_dy"] == pytest.approx(pos["u"] / 2, rel=1e-3)
     others = [x for n, x in by.items() if x["kind"] == "position" and n != f"{name}.position"]
     assert len(others) >= 2 and all(x["value"] < 0.02 and x["state"] == "pass" for x in others)
 

@@ -1177,10 +1177,16 @@ def _check_dimension(pd, part, circles, lines, match, ids, line_match, frames, A
         r_o = float(np.hypot(*meas_f.coords(c)))
         if gp is None:
             u_zone = 2.0 * model.length(r_o, u_axis)
+            u_dxy = (0.5 * u_zone, 0.5 * u_zone)
         else:
             u_zone = 2.0 * model.total(r_o, u_axis, gp / math.sqrt(2.0))  # the mean of the axes' variances
+            # each axis's own: the calibration moves a centre more along one axis of
+            # its frame than the other (the zone's u is their RMS); the edge noise
+            # taken alike on both, the temperature's scale by the coordinate
+            q = meas_f.coords(c)
+            u_dxy = tuple(model.total(abs(float(q[i])), u_axis, gp[i:i + 1]) for i in (0, 1))
         extra = {**extra, "frame": meas_f.kind, "datums": list(part.datums) if meas_f.kind == "datums" else [],
-                 "dx": float(dq[0]), "dy": float(dq[1])}
+                 "dx": float(dq[0]), "dy": float(dq[1]), "u_dx": float(u_dxy[0]), "u_dy": float(u_dxy[1])}
         return Dimension(pd.name, value, pd.kind, feats, pd.nominal, pd.tol_lower, pd.tol_upper, uncertainty=u_zone,
                          u_fit=2.0 * u_axis, extra=extra, rule=rule)
     elif pd.kind == "line_distance":
