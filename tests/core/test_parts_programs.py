@@ -169,6 +169,8 @@ def test_position_finds_a_shifted_hole_in_the_datum_frame(station):
     pos = by[f"{name}.position"]
     assert pos["frame"] == "datums" and pos["value"] == pytest.approx(0.3, abs=0.02), pos
     assert pos["state"] == "fail" and by[f"{name}.diameter"]["state"] == "pass"
+    # the per-axis u of dx, dy: without a calibration covariance, both the zone's u / 2
+    assert pos["u_dx"] == pytest.approx(pos["u"] / 2, rel=1e-3) and pos["u_dy"] == pytest.approx(pos["u"] / 2, rel=1e-3)
     others = [x for n, x in by.items() if x["kind"] == "position" and n != f"{name}.position"]
     assert len(others) >= 2 and all(x["value"] < 0.02 and x["state"] == "pass" for x in others)
 
@@ -396,7 +398,10 @@ def test_slot_arc_line_profile_and_circle_fits_through_the_program(station):
         assert p["value"] == pytest.approx(2 * max(abs(p["max_mm"]), abs(p["min_mm"])), abs=1e-6)
         assert p["n_points"] > 20
     ls, mcc, mic = (by[n]["value"] for n in ("d_ls", "d_mcc", "d_mic"))
-    assert mic < ls < mcc and all(abs(v - 10.0) < 0.04 for v in (ls, mcc, mic))
+    assert all(abs(v - 10.0) < 0.04 for v in (ls, mcc, mic))
+    # a round hole: its minimax diameters, less their filtered noise's bias (the raw
+    # ones read mic < ls < mcc by construction), agree with the least-squares one
+    assert abs(mcc - ls) < 3 * by["d_mcc"]["u"] and abs(mic - ls) < 3 * by["d_mic"]["u"]
     assert by["d_mcc"]["fit"] == "mcc" and "fit" not in by["d_ls"]
     assert all(by[n]["u"] > 0 for n in by)
 
