@@ -539,6 +539,7 @@ def _choose_distortion_model(obs, points, size, fit):
     return fit, fixed, reasons
 
 
+
 def _to_size(image: np.ndarray) -> tuple[int, int]:
     a = np.asarray(image)
     if a.ndim not in (2, 3) or a.shape[0] < 16 or a.shape[1] < 16:
@@ -698,22 +699,79 @@ def calibrate(
         raise CalibrationError(f"coded_centers must be 'ellipse' or 'radial', got {coded_centers!r}")
     if distortion_model not in ("auto", "full"):
         raise CalibrationError(f"distortion_model must be 'auto' or 'full', got {distortion_model!r}")
-    fixed: list[str] = []
     det = detections if detections is not None else detect_calibration_targets(images, target, plane_image, plane_target)
     pspec = det.plane_spec or det.spec
-    spec, size = det.spec, det.size
     obs = [o.using_radial() if coded_centers == "radial" else o for o in det.views]
     rejected = list(det.rejected)
+    _require_three(obs, rejected, det.n_images)
+    fit, obs, fixed, fixed_reasons = _fit_intrinsics(obs, det.size, rejected, distortion_model)
+    cam_uncorrected, rms_uncorrected = fit[1], fit[0]
+    points, fit, iters, last_move = _remove_center_bias(obs, det.size, fit, fixed, correct_center_bias, max_bias_iterations)
+    _, cam, rv, tv, sdi, _ = fit
+    reports, rms, mean = _view_reports(obs, points, cam, rv, tv)
+
+    pobs, pattern_plane, plane_report = _measurement_plane(det, cam, coded_centers, correct_center_bias)
+    plane = pattern_plane.raised(-pspec.plate_thickness_mm)  # the pattern is plate_thickness above the plane
+    correction = _correction_summary(
+        reports, cam, cam_uncorrected, plane, pobs, pspec, correct_center_bias, iters, last_move, rms_uncorrected, rms
+    )
+    return CalibrationResult(
+        camera=cam,
+        plane=plane,
+        pattern_plane=pattern_plane,
+        rms_reprojection_px=rms,
+        mean_reprojection_px=mean,
+        per_image=tuple(reports),
+        rejected_images=tuple(rejected),
+        std_intrinsics={n: float(v) for n, v in zip(_STD_NAMES, sdi[: len(_STD_NAMES)])},
+        plane_image=plane_report,
+        center_correction=correction,
+        target=det.spec,
+        plane_target=pspec,
+        rejected_points=tuple(_flagged_points([*reports, plane_report], rms)),
+        mm_per_px=_mm_per_px_at_centre(cam, plane),
+        fixed_distortion=tuple(fixed_reasons),
+        covariance=_bundle_covariance(obs, points, cam, rv, tv, fixed, pobs, pattern_plane),
+    )
+
+
+def _bundle_covariance(obs, points, cam, rv, tv, fixed, pobs, pattern_plane: PlanePose) -> np.ndarray | None:
+    """Step 5 of :func:`calibrate`: the covariance of (intrinsics, plane pose)."""
+    objp = [np.column_stack([o.object_mm, np.zeros(len(o.object_mm))]).astype(np.float64) for o in obs]
+    _, cov_k, s2 = _intrinsic_std(objp, [p.astype(np.float64).reshape(-1, 1, 2) for p in points], cam, rv, tv, fixed,
+                                  return_covariance=True)
+    return calibration_covariance(cov_k, s2, cam, pobs, pattern_plane.rvec, pattern_plane.tvec)
+
+
+def _measurement_plane(det: CalibrationDetections, cam: CameraModel, coded_centers: str, correct: bool):
+    """Step 4 of :func:`calibrate`: the pattern's pose in the plane image with the
+    calibrated camera. Returns ``(plane observation, pattern pose, its report)``."""
+    if det.plane is None:
+        raise PlaneTargetNotFoundError(f"plane_image: {det.plane_error}")
+    pobs = det.plane.using_radial() if coded_centers == "radial" else det.plane
+    prv, ptv, ppx = _solve_plane(cam, pobs, correct)
+    report = ImageReport.from_residuals("plane_image", pobs, ppx, _errors(ppx, pobs.object_mm, cam, prv, ptv))
+    return pobs, PlanePose(prv, ptv), report
+
+
+def _require_three(obs: Sequence[_Observation], rejected: Sequence[dict], n_images: int) -> None:
     if len(obs) < 3:
         why = "; ".join(f"{r['name']}: {r['reason']}" for r in rejected)
         raise NotEnoughImagesError(
-            f"only {len(obs)} of {det.n_images} calibration images show the target usably (3 needed). {why}"
+            f"only {len(obs)} of {n_images} calibration images show the target usably (3 needed). {why}"
         )
 
-    # Zhang's method, then outlier views
+
+def _fit_intrinsics(obs: list[_Observation], size, rejected: list[dict], distortion_model: str):
+    """Step 2 of :func:`calibrate`: Zhang's method on the measured centres, outlier views
+    rejected (appended to ``rejected``), then the distortion model the data can carry.
+    Returns ``(fit, views kept, fixed coefficient names, reasons)``, ``fit`` as ``_zhang``'s."""
+    obs = list(obs)
+    fixed: list[str] = []
     points = [o.measured_px for o in obs]
-    rms0, cam, rv, tv, sdi, pve = _zhang(obs, points, size, None, fixed)
+    fit = _zhang(obs, points, size, None, fixed)
     while len(obs) > 3:
+        pve = fit[5]
         med = float(np.median(pve))
         worst = int(np.argmax(pve))
         if pve[worst] <= max(4.0 * med, 0.5):
@@ -723,71 +781,67 @@ def calibrate(
         )
         del obs[worst]
         points = [o.measured_px for o in obs]
-        rms0, cam, rv, tv, sdi, pve = _zhang(obs, points, size, None, fixed)
-    # the distortion model the data can carry
+        fit = _zhang(obs, points, size, None, fixed)
     fixed_reasons: list[dict] = []
     if distortion_model == "auto":
-        fit, fixed, fixed_reasons = _choose_distortion_model(obs, points, size, (rms0, cam, rv, tv, sdi, pve))
-        rms0, cam, rv, tv, sdi, pve = fit
-    cam_uncorrected = cam
-    rms_uncorrected = rms0
+        fit, fixed, fixed_reasons = _choose_distortion_model(obs, points, size, fit)
+    return fit, obs, fixed, fixed_reasons
 
-    # remove the perspective bias of ellipse centres and recalibrate until stable
+
+def _remove_center_bias(obs, size, fit, fixed, correct: bool, max_iterations: int):
+    """Step 3 of :func:`calibrate`: subtract each dot's ellipse-centre bias predicted by
+    the current camera and pose, recalibrate, until the points stop moving.
+    Returns ``(points, fit, iterations, last point move px)``."""
+    points = [o.measured_px for o in obs]
     iters, last_move = 0, 0.0
-    if correct_center_bias and any(np.any(np.isfinite(o.radius_mm)) for o in obs):
-        for iters in range(1, max_bias_iterations + 1):
-            new_points = [_corrected(o, cam, r, t) for o, r, t in zip(obs, rv, tv)]
-            last_move = max(float(np.max(np.abs(a - b))) for a, b in zip(new_points, points))
-            points = new_points
-            _, cam, rv, tv, sdi, pve = _zhang(obs, points, size, cam, fixed)
-            if last_move < 1e-5:
-                break
+    if not (correct and any(np.any(np.isfinite(o.radius_mm)) for o in obs)):
+        return points, fit, iters, last_move
+    _, cam, rv, tv, _, _ = fit
+    for iters in range(1, max_iterations + 1):
+        new_points = [_corrected(o, cam, r, t) for o, r, t in zip(obs, rv, tv)]
+        last_move = max(float(np.max(np.abs(a - b))) for a, b in zip(new_points, points))
+        points = new_points
+        fit = _zhang(obs, points, size, cam, fixed)
+        _, cam, rv, tv, _, _ = fit
+        if last_move < 1e-5:
+            break
+    return points, fit, iters, last_move
 
-    # per-image reports
-    reports = []
-    all_err = []
+
+def _view_reports(obs, points, cam: CameraModel, rv, tv) -> tuple[list[ImageReport], float, float]:
+    """Every view's report, and the RMS and mean reprojection error over all points."""
+    reports, all_err = [], []
     for o, p, r, t in zip(obs, points, rv, tv):
         e = _errors(p, o.object_mm, cam, r, t)
         all_err.append(e)
         reports.append(ImageReport.from_residuals(o.name, o, p, e))
-    E = np.concatenate(all_err)
-    dn = np.linalg.norm(E, axis=1)
-    rms = float(np.sqrt(np.mean(dn**2)))
-    mean = float(dn.mean())
+    dn = np.linalg.norm(np.concatenate(all_err), axis=1)
+    return reports, float(np.sqrt(np.mean(dn**2))), float(dn.mean())
 
-    # the measurement plane
-    if det.plane is None:
-        raise PlaneTargetNotFoundError(f"plane_image: {det.plane_error}")
-    pobs = det.plane.using_radial() if coded_centers == "radial" else det.plane
-    prv, ptv, ppx = _solve_plane(cam, pobs, correct_center_bias)
-    pe = _errors(ppx, pobs.object_mm, cam, prv, ptv)
-    plane_report = ImageReport.from_residuals("plane_image", pobs, ppx, pe)
-    pattern_plane = PlanePose(prv, ptv)
-    plane = pattern_plane.raised(-pspec.plate_thickness_mm)  # the pattern is plate_thickness above the plane
-    objp = [np.column_stack([o.object_mm, np.zeros(len(o.object_mm))]).astype(np.float64) for o in obs]
-    _, cov_k, s2 = _intrinsic_std(objp, [p.astype(np.float64).reshape(-1, 1, 2) for p in points], cam, rv, tv, fixed,
-                                  return_covariance=True)
-    covariance = calibration_covariance(cov_k, s2, cam, pobs, prv, ptv)
 
-    # scale near the image centre
-    w, h = size
+def _mm_per_px_at_centre(camera: CameraModel, plane: PlanePose) -> float:
+    """The plane's scale at the image centre (mean of one pixel's step in u and in v)."""
+    w, h = camera.image_size
     c = np.array([(w - 1) / 2, (h - 1) / 2])
-    q = backproject_to_plane(cam, plane, np.array([c - [0.5, 0], c + [0.5, 0], c - [0, 0.5], c + [0, 0.5]]))
-    mm_per_px = float((np.linalg.norm(q[1] - q[0]) + np.linalg.norm(q[3] - q[2])) / 2)
+    q = backproject_to_plane(camera, plane, np.array([c - [0.5, 0], c + [0.5, 0], c - [0, 0.5], c + [0, 0.5]]))
+    return float((np.linalg.norm(q[1] - q[0]) + np.linalg.norm(q[3] - q[2])) / 2)
 
-    # what the centre correction changed
+
+def _correction_summary(reports, cam, cam_uncorrected, plane, pobs, pspec, correct: bool, iters: int, last_move: float,
+                        rms_uncorrected: float, rms: float) -> dict:
+    """What the centre correction changed (the record's ``center_correction``)."""
     corr = np.concatenate([r.center_correction_px for r in reports])
     cn = np.linalg.norm(corr, axis=1)
     unc_plane = None
-    if correct_center_bias and cn.max() > 0:
+    if correct and cn.max() > 0:
         try:
             urv, utv, _ = _solve_plane(cam_uncorrected, pobs, False)
             unc_plane = PlanePose(urv, utv).raised(-pspec.plate_thickness_mm)
         except CalibrationError:
             unc_plane = None
     Ku, Kc = cam_uncorrected.camera_matrix, cam.camera_matrix
-    correction = {
-        "applied": bool(correct_center_bias and cn.max() > 0),
+    return {
+        "applied": bool(correct and cn.max() > 0),
         "iterations": int(iters),
         "last_point_move_px": float(last_move),
         "mean_correction_px": float(cn.mean()),
@@ -801,25 +855,6 @@ def calibrate(
         "rms_reprojection_after_px": rms,
         "camera_height_change_mm": float(plane.camera_height_mm - unc_plane.camera_height_mm) if unc_plane else 0.0,
     }
-    std = {n: float(v) for n, v in zip(_STD_NAMES, sdi[: len(_STD_NAMES)])}
-    return CalibrationResult(
-        camera=cam,
-        plane=plane,
-        pattern_plane=pattern_plane,
-        rms_reprojection_px=rms,
-        mean_reprojection_px=mean,
-        per_image=tuple(reports),
-        rejected_images=tuple(rejected),
-        std_intrinsics=std,
-        plane_image=plane_report,
-        center_correction=correction,
-        target=spec,
-        plane_target=pspec,
-        rejected_points=tuple(_flagged_points([*reports, plane_report], rms)),
-        mm_per_px=mm_per_px,
-        fixed_distortion=tuple(fixed_reasons),
-        covariance=covariance,
-    )
 
 
 # ------------------------------------------------------------------------------------
@@ -847,47 +882,67 @@ def parse_camera_file(text: str) -> CameraModel:
     (``image_width``/``image_height`` or ``image_size``). Raises CalibrationError."""
     if not isinstance(text, str) or not text.strip():
         raise CalibrationError("the camera file is empty")
+    K, D, size = _read_file_storage(text)
+    if K is None or D is None:
+        K, D, size = _read_mapping(text, size)
+    return _checked_camera(K, D, size)
+
+
+def _read_file_storage(text: str):
+    """``(K, D, size)`` from an OpenCV ``FileStorage`` text, each None where absent."""
     K = D = size = None
     try:
         fs = cv2.FileStorage(text, cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY)
         ok = fs.isOpened()
     except cv2.error:
         ok = False
+    if not ok:
+        return K, D, size
+
     def mat(node):
         try:
             return None if node.empty() else node.mat()
         except cv2.error:  # not an !!opencv-matrix node
             return None
 
-    if ok:
-        K = next((m for m in (mat(fs.getNode(k)) for k in _K_KEYS) if m is not None), None)
-        D = next((m for m in (mat(fs.getNode(k)) for k in _D_KEYS) if m is not None), None)
-        w, h = fs.getNode("image_width"), fs.getNode("image_height")
-        if not w.empty() and not h.empty() and w.isReal() | w.isInt():
-            size = (int(w.real()), int(h.real()))
-        elif mat(fs.getNode("image_size")) is not None:
-            size = tuple(int(x) for x in np.asarray(mat(fs.getNode("image_size"))).ravel()[:2])
-        fs.release()
-    if K is None or D is None:
-        import json
+    K = next((m for m in (mat(fs.getNode(k)) for k in _K_KEYS) if m is not None), None)
+    D = next((m for m in (mat(fs.getNode(k)) for k in _D_KEYS) if m is not None), None)
+    w, h = fs.getNode("image_width"), fs.getNode("image_height")
+    if not w.empty() and not h.empty() and w.isReal() | w.isInt():
+        size = (int(w.real()), int(h.real()))
+    elif mat(fs.getNode("image_size")) is not None:
+        size = tuple(int(x) for x in np.asarray(mat(fs.getNode("image_size"))).ravel()[:2])
+    fs.release()
+    return K, D, size
 
-        import yaml
 
+def _read_mapping(text: str, size=None):
+    """``(K, D, size)`` from a JSON or YAML mapping, K and D None where absent, ``size``
+    kept where the mapping has none."""
+    import json
+
+    import yaml
+
+    try:
+        d = json.loads(text)
+    except ValueError:
         try:
-            d = json.loads(text)
-        except ValueError:
-            try:
-                d = yaml.safe_load(text)
-            except yaml.YAMLError as exc:
-                raise CalibrationError(f"the camera file is neither OpenCV FileStorage, JSON nor YAML: {exc}") from None
-        if not isinstance(d, dict):
-            raise CalibrationError("the camera file must be a mapping with camera_matrix and distortion_coefficients")
-        K = next((_matrix(d[k]) for k in _K_KEYS if k in d), None)
-        D = next((_matrix(d[k]) for k in _D_KEYS if k in d), None)
-        if "image_width" in d and "image_height" in d:
-            size = (int(d["image_width"]), int(d["image_height"]))
-        elif "image_size" in d:
-            size = tuple(int(x) for x in list(d["image_size"])[:2])
+            d = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise CalibrationError(f"the camera file is neither OpenCV FileStorage, JSON nor YAML: {exc}") from None
+    if not isinstance(d, dict):
+        raise CalibrationError("the camera file must be a mapping with camera_matrix and distortion_coefficients")
+    K = next((_matrix(d[k]) for k in _K_KEYS if k in d), None)
+    D = next((_matrix(d[k]) for k in _D_KEYS if k in d), None)
+    if "image_width" in d and "image_height" in d:
+        size = (int(d["image_width"]), int(d["image_height"]))
+    elif "image_size" in d:
+        size = tuple(int(x) for x in list(d["image_size"])[:2])
+    return K, D, size
+
+
+def _checked_camera(K, D, size) -> CameraModel:
+    """The camera of a parsed file, or CalibrationError saying what is missing or wrong."""
     if K is None:
         raise CalibrationError(f"the camera file has no camera matrix (looked for {', '.join(_K_KEYS)})")
     if D is None:
@@ -973,11 +1028,7 @@ def imported_calibration(camera: CameraModel, plane_image: np.ndarray, target: d
     e = _errors(px, obs.object_mm, camera, rv, tv)
     rep = ImageReport.from_residuals("plane_image", obs, px, e)
     plane = PlanePose(rv, tv).raised(-spec.plate_thickness_mm)
-    w, h = camera.image_size
-    c = np.array([(w - 1) / 2, (h - 1) / 2])
-    q = backproject_to_plane(camera, plane, np.array([c - [0.5, 0], c + [0.5, 0], c - [0, 0.5], c + [0, 0.5]]))
-    mpp = float((np.linalg.norm(q[1] - q[0]) + np.linalg.norm(q[3] - q[2])) / 2)
-    return _imported_record(camera, plane, mpp, {
+    return _imported_record(camera, plane, _mm_per_px_at_centre(camera, plane), {
         "lens": "pinhole",
         "target": spec.to_dict(),
         "plane_target": spec.to_dict(),

@@ -176,74 +176,96 @@ def fit_dot_ellipses(
     cur: list[Ellipse | None] = list(coarse)
     out: list[tuple[Ellipse, int, float] | None] = [None] * len(coarse)
     for it in range(iterations):
-        pts, nrms, lab, halves = [], [], [], []
-        for k, e in enumerate(cur):
-            if e is None:
-                continue
-            perim = np.pi * (3 * (e.a + e.b) - np.sqrt(max((3 * e.a + e.b) * (e.a + 3 * e.b), 0.0)))
-            n = int(np.clip(perim, 48, 2048))
-            t = np.linspace(0, 2 * np.pi, n, endpoint=False)
-            p = ellipse_points(e, t)
-            nrm = conic_normals(e.coeffs, p)  # outward
-            pts.append(p)
-            nrms.append(nrm if dark_inside else -nrm)
-            lab.append(np.full(n, k))
-            half = float(np.clip(0.25 * e.b, 2.0, 4.0))
-            halves.append(np.full(n, half if it == 0 else min(half, 3.0)))
-        if not pts:
+        samples = _edge_samples(cur, it, dark_inside)
+        if samples is None:
             break
-        P, N, L, Hh = np.concatenate(pts), np.concatenate(nrms), np.concatenate(lab), np.concatenate(halves)
-        q = np.empty_like(P)
-        ok = np.zeros(len(P), bool)
-        for hv in np.unique(Hh):  # the window size is a scalar per call
-            sel = Hh == hv
-            # after the first pass the edge is within a fraction of a pixel: fewer
-            # Gauss-Newton steps (the shared pass re-fits the position anyway)
-            q[sel], ok[sel], _, _ = refine_edge_model(img, P[sel], N[sel], half_px=float(hv), shared=L[sel] if shared else False,
-                                                      iterations=7 if it == 0 or not shared else 3)
-        # every disc's edge points padded to one length, fitted all at once (weights 0/1)
-        idx = np.unique(L)
-        counts = np.bincount(L, minlength=len(cur))
-        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-        nmax = int(counts[idx].max())
-        pos = np.arange(len(L)) - starts[L]
-        Q = np.zeros((len(cur), nmax, 2))
-        Wt = np.zeros((len(cur), nmax))
-        Q[L, pos] = q
-        Wt[L, pos] = ok
-        Q, Wt = Q[idx], Wt[idx]
-        enough = Wt.sum(1) >= 12
-        # a well-posed placeholder (a unit circle) where a disc has too few points: its
-        # fit is discarded below, and one singular set would fail the batched solve
-        ring = np.column_stack([np.cos(np.arange(6) * np.pi / 3), np.sin(np.arange(6) * np.pi / 3)])
-        Wt[~enough] = 0.0
-        Wt[~enough, :6] = 1.0
-        Q[~enough, :6] = ring
-        c = fit_ellipses_batch(Q, Wt)
-        r = sampson_distances(c, Q)
-        rm = np.where(Wt > 0, r, np.nan)
-        with np.errstate(all="ignore"), warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            med = np.nanmedian(rm, axis=1)
-            mad = np.nanmedian(np.abs(rm - med[:, None]), axis=1) * 1.4826 + 1e-4
-        keep = (Wt > 0) & (np.abs(r - med[:, None]) < np.maximum(3.5 * mad, 0.05)[:, None])
-        enough &= keep.sum(1) >= 6
-        keep[~enough] = False
-        keep[~enough, :6] = True
-        Q[~enough, :6] = ring
-        c = fit_ellipses_batch(Q, keep.astype(np.float64))
-        ells = ellipses_from_conics(c)
-        r = sampson_distances(c, Q)
-        for row, k in enumerate(idx):
-            e = ells[row]
-            if not enough[row] or e is None:
-                cur[k], out[k] = None, None
-                continue
-            nk = int(keep[row].sum())
-            cur[k] = e
-            out[k] = (e, nk, float(np.sqrt(np.mean(r[row][keep[row]] ** 2))))
-        for k in set(range(len(cur))) - set(idx.tolist()):
-            cur[k], out[k] = None, None
+        P, N, L, Hh = samples
+        q, ok = _refine_edge_samples(img, P, N, L, Hh, shared, first=it == 0)
+        fits = _fit_discs(q, ok, L, len(cur))
+        for k in range(len(cur)):
+            cur[k] = fits[k][0] if fits[k] is not None else None
+            out[k] = fits[k]
+    return out
+
+
+def _edge_samples(cur: list, it: int, dark_inside: bool):
+    """Points about once per pixel along each disc's current ellipse, their outward
+    (dark inside) normals, disc labels and the edge-fit half-window: ``(P, N, L, H)``,
+    or None when no disc is left."""
+    pts, nrms, lab, halves = [], [], [], []
+    for k, e in enumerate(cur):
+        if e is None:
+            continue
+        perim = np.pi * (3 * (e.a + e.b) - np.sqrt(max((3 * e.a + e.b) * (e.a + 3 * e.b), 0.0)))
+        n = int(np.clip(perim, 48, 2048))
+        t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+        p = ellipse_points(e, t)
+        nrm = conic_normals(e.coeffs, p)  # outward
+        pts.append(p)
+        nrms.append(nrm if dark_inside else -nrm)
+        lab.append(np.full(n, k))
+        half = float(np.clip(0.25 * e.b, 2.0, 4.0))
+        halves.append(np.full(n, half if it == 0 else min(half, 3.0)))
+    if not pts:
+        return None
+    return np.concatenate(pts), np.concatenate(nrms), np.concatenate(lab), np.concatenate(halves)
+
+
+def _refine_edge_samples(img, P, N, L, Hh, shared: bool, first: bool):
+    """Every sample moved to the sub-pixel grey edge along its normal: ``(q, ok)``."""
+    q = np.empty_like(P)
+    ok = np.zeros(len(P), bool)
+    for hv in np.unique(Hh):  # the window size is a scalar per call
+        sel = Hh == hv
+        # after the first pass the edge is within a fraction of a pixel: fewer
+        # Gauss-Newton steps (the shared pass re-fits the position anyway)
+        q[sel], ok[sel], _, _ = refine_edge_model(img, P[sel], N[sel], half_px=float(hv), shared=L[sel] if shared else False,
+                                                  iterations=7 if first or not shared else 3)
+    return q, ok
+
+
+def _fit_discs(q, ok, L, n_discs: int) -> list[tuple[Ellipse, int, float] | None]:
+    """Each disc's ellipse from its refined edge points (``L``: the disc of each),
+    outliers beyond 3.5 MAD of the geometric residual dropped: ``(ellipse, points used,
+    RMS residual px)`` per disc, None where too few points are left."""
+    # every disc's edge points padded to one length, fitted all at once (weights 0/1)
+    idx = np.unique(L)
+    counts = np.bincount(L, minlength=n_discs)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    nmax = int(counts[idx].max())
+    pos = np.arange(len(L)) - starts[L]
+    Q = np.zeros((n_discs, nmax, 2))
+    Wt = np.zeros((n_discs, nmax))
+    Q[L, pos] = q
+    Wt[L, pos] = ok
+    Q, Wt = Q[idx], Wt[idx]
+    enough = Wt.sum(1) >= 12
+    # a well-posed placeholder (a unit circle) where a disc has too few points: its
+    # fit is discarded below, and one singular set would fail the batched solve
+    ring = np.column_stack([np.cos(np.arange(6) * np.pi / 3), np.sin(np.arange(6) * np.pi / 3)])
+    Wt[~enough] = 0.0
+    Wt[~enough, :6] = 1.0
+    Q[~enough, :6] = ring
+    c = fit_ellipses_batch(Q, Wt)
+    r = sampson_distances(c, Q)
+    rm = np.where(Wt > 0, r, np.nan)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        med = np.nanmedian(rm, axis=1)
+        mad = np.nanmedian(np.abs(rm - med[:, None]), axis=1) * 1.4826 + 1e-4
+    keep = (Wt > 0) & (np.abs(r - med[:, None]) < np.maximum(3.5 * mad, 0.05)[:, None])
+    enough &= keep.sum(1) >= 6
+    keep[~enough] = False
+    keep[~enough, :6] = True
+    Q[~enough, :6] = ring
+    c = fit_ellipses_batch(Q, keep.astype(np.float64))
+    ells = ellipses_from_conics(c)
+    r = sampson_distances(c, Q)
+    out: list[tuple[Ellipse, int, float] | None] = [None] * n_discs
+    for row, k in enumerate(idx):
+        e = ells[row]
+        if enough[row] and e is not None:
+            out[k] = (e, int(keep[row].sum()), float(np.sqrt(np.mean(r[row][keep[row]] ** 2))))
     return out
 
 
@@ -295,32 +317,46 @@ def _apply_h(H: np.ndarray, ij: np.ndarray) -> np.ndarray:
 
 def _grow_lattice(P: np.ndarray, seed: int | None = None) -> dict[tuple[int, int], int]:
     """Assign integer lattice coordinates to candidate centres ``P`` (M, 2), growing
-    from candidate ``seed`` (default: the one nearest the median)."""
-    M = len(P)
+    from candidate ``seed`` (default: the one nearest the median): the seed's basis,
+    a flood fill along local bases, then a homography consolidation."""
     tree = cKDTree(P)
-    d, nn = tree.query(P, k=min(9, M))
     if seed is None:
         seed = int(np.argmin(np.linalg.norm(P - np.median(P, axis=0), axis=1)))
-    # basis from the seed's neighbours: the nearest, and the nearest not collinear with
-    # it (under strong tilt the second axis can be much longer than the first; a
-    # diagonal basis is fixed later by _normalise_labels)
-    e1 = P[nn[seed, 1]] - P[seed]
+    basis = _seed_basis(P, tree, seed)
+    if basis is None:
+        return {}
+    assigned = _flood_lattice(P, tree, seed, *basis)
+    return _normalise_labels(_consolidate_lattice(P, tree, assigned), P)
+
+
+def _seed_basis(P: np.ndarray, tree: cKDTree, seed: int):
+    """The lattice basis at the seed from its neighbours: the nearest, and the nearest
+    not collinear with it (under strong tilt the second axis can be much longer than the
+    first; a diagonal basis is fixed later by :func:`_normalise_labels`); oriented with
+    e1 closest to +u and e2 right-handed in the image. None without a second axis."""
+    _, nn = tree.query(P[seed], k=min(9, len(P)))
+    e1 = P[nn[1]] - P[seed]
     e2 = None
-    for k in nn[seed, 2:]:
+    for k in nn[2:]:
         v = P[int(k)] - P[seed]
         s = abs(e1[0] * v[1] - e1[1] * v[0]) / (np.linalg.norm(e1) * np.linalg.norm(v))
         if s > 0.5:
             e2 = v
             break
     if e2 is None:
-        return {}
-    # orient: e1 closest to +u, e2 right-handed in the image (det > 0 with v down)
+        return None
     if abs(e2[0]) > abs(e1[0]):
         e1, e2 = e2, e1
     if e1[0] < 0:
         e1 = -e1
     if e1[0] * e2[1] - e1[1] * e2[0] < 0:
         e2 = -e2
+    return e1, e2
+
+
+def _flood_lattice(P: np.ndarray, tree: cKDTree, seed: int, e1: np.ndarray, e2: np.ndarray) -> dict[tuple[int, int], int]:
+    """Breadth-first growth: each site's neighbours predicted by its local basis (the
+    step just taken replaces the corresponding vector), taken within 0.3 of a step."""
     assigned: dict[tuple[int, int], int] = {(0, 0): seed}
     used = {seed}
     basis = {(0, 0): (e1, e2)}
@@ -333,19 +369,20 @@ def _grow_lattice(P: np.ndarray, seed: int | None = None) -> dict[tuple[int, int
             nij = (ij[0] + di, ij[1] + dj)
             if nij in assigned:
                 continue
-            pred = p + vec
-            dd, k = tree.query(pred)
+            dd, k = tree.query(p + vec)
             if dd < 0.3 * np.linalg.norm(vec) and int(k) not in used:
                 assigned[nij] = int(k)
                 used.add(int(k))
-                # local basis: the step just taken replaces the corresponding vector
                 step = P[int(k)] - p
-                if di:
-                    basis[nij] = (step * di, b2)
-                else:
-                    basis[nij] = (b1, step * dj)
+                basis[nij] = (step * di, b2) if di else (b1, step * dj)
                 queue.append(nij)
-    # homography consolidation: predict every lattice site near the assigned ones
+    return assigned
+
+
+def _consolidate_lattice(P: np.ndarray, tree: cKDTree, assigned: dict[tuple[int, int], int]) -> dict[tuple[int, int], int]:
+    """Homography consolidation: every lattice site near the assigned ones predicted by
+    the homography from indices to the image, the nearest candidate within a quarter of
+    the local spacing taken (each candidate once, nearest first), until stable."""
     for _ in range(4):
         keys = np.array(list(assigned.keys()), dtype=np.float64)
         idx = np.array([assigned[tuple(k)] for k in keys.astype(int)])
@@ -376,7 +413,7 @@ def _grow_lattice(P: np.ndarray, seed: int | None = None) -> dict[tuple[int, int
         assigned = new
         if len(assigned) < 4:
             break
-    return _normalise_labels(assigned, P)
+    return assigned
 
 
 def _unimodular_set(m: int = 2) -> list[np.ndarray]:
@@ -699,78 +736,111 @@ def _grid_inconsistency(ells: list, rows: int, cols: int, layout: str) -> str | 
 
 
 def _detect_grid_one(img, rows, cols, dark, layout, origin_dot, min_area_px, max_dot_px, min_fraction) -> list[GridDot]:
+    """One polarity of :func:`detect_circle_grid`: OpenCV's ordered grid when it is
+    consistent, else the dots ordered by the lattice growth; then placed in the grid and
+    refined."""
     work = img if dark else (float(img.max()) - img)  # bright dots: the same problem inverted
-    n_exp = rows * cols
     seeds = _opencv_seeds(img, rows, cols, dark, layout == "asymmetric", min_area_px)
-    if seeds.grid is not None and len(seeds.centers) > n_exp and layout == "symmetric":
-        # findCirclesGrid also accepts a sub-grid of a larger grid: refuse a lattice that
-        # goes on beyond the expected size (wrong rows/cols, or two grids in view)
-        seed = int(np.argmin(np.linalg.norm(seeds.centers - np.median(seeds.grid, axis=0), axis=1)))
-        a = _grow_lattice(seeds.centers, seed)
-        # at least a whole further row or column (a stray blob on a lattice site is clutter)
-        if len(a) >= n_exp + min(rows, cols):
-            keys = np.array(list(a.keys()))
-            raise CircleGridNotFound(
-                f"the dots form a {int(np.ptp(keys[:, 0])) + 1}x{int(np.ptp(keys[:, 1])) + 1} lattice, larger than the "
-                f"expected {cols}x{rows}: check the target's rows/cols or remove other circles from view"
-            )
-    if seeds.grid is not None:
-        P = seeds.grid
-        rad = np.full(len(P), np.median(seeds.diameters) / 2 if len(seeds.diameters) else 3.0)
-        if len(seeds.centers):
-            d, k = cKDTree(seeds.centers).query(P)
-            rad = np.where(d < 3 * rad, seeds.diameters[k] / 2, rad)
-        ells = [_local_ellipse(work, p, r, True) for p, r in zip(P, rad)]
-        why = _grid_inconsistency(ells, rows, cols, layout)
-        if why is not None:
-            if layout == "asymmetric":
-                raise CircleGridNotFound(f"the asymmetric grid OpenCV ordered is not consistent: {why}")
-            seeds = _Seeds(seeds.centers, seeds.diameters, None)  # order the dots ourselves
-    if seeds.grid is not None:
-        if layout == "asymmetric":
-            if any(e is None for e in ells):
-                raise CircleGridNotFound("the asymmetric grid's dots could not all be outlined")
-            labels = {(k % cols, k // cols): k for k in range(n_exp)}
-            return _refined(img, dark, labels, ells, absolute=False)
-        good = [k for k, e in enumerate(ells) if e is not None]
-        assigned = {(k % cols, k // cols): k for k in good}
-        assigned = _normalise_labels(assigned, P)
-        ellipses = ells
+    if layout == "symmetric":
+        _refuse_larger_lattice(seeds, rows, cols)
+    ordered = _opencv_ordered(work, seeds, rows, cols, layout)
+    if ordered is not None and layout == "asymmetric":
+        return _refined(img, dark, *ordered, absolute=False)
+    if ordered is not None:
+        assigned, ellipses = ordered
+    elif layout == "asymmetric":
+        raise CircleGridNotFound(
+            f"no whole {cols}x{rows} asymmetric circle grid found (an asymmetric grid must be entirely in view)"
+        )
     else:
+        assigned, ellipses = _own_ordering(work, seeds, rows, cols, dark, min_area_px, max_dot_px, min_fraction)
+    placed, origin = _placed_in_grid(assigned, ellipses, rows, cols, origin_dot, min_fraction)
+    return _refined(img, dark, placed, ellipses, absolute=origin is not None)
+
+
+def _refuse_larger_lattice(seeds: "_Seeds", rows: int, cols: int) -> None:
+    """findCirclesGrid also accepts a sub-grid of a larger grid: refuse a lattice that
+    goes on beyond the expected size (wrong rows/cols, or two grids in view) by at least
+    a whole further row or column (a stray blob on a lattice site is clutter)."""
+    n_exp = rows * cols
+    if seeds.grid is None or len(seeds.centers) <= n_exp:
+        return
+    seed = int(np.argmin(np.linalg.norm(seeds.centers - np.median(seeds.grid, axis=0), axis=1)))
+    a = _grow_lattice(seeds.centers, seed)
+    if len(a) >= n_exp + min(rows, cols):
+        keys = np.array(list(a.keys()))
+        raise CircleGridNotFound(
+            f"the dots form a {int(np.ptp(keys[:, 0])) + 1}x{int(np.ptp(keys[:, 1])) + 1} lattice, larger than the "
+            f"expected {cols}x{rows}: check the target's rows/cols or remove other circles from view"
+        )
+
+
+def _opencv_ordered(work, seeds: "_Seeds", rows: int, cols: int, layout: str):
+    """OpenCV's ordered grid as ``(labels (col, row) -> index, coarse ellipses)``, or
+    None when it found none or its grid is not consistent (a symmetric grid is then
+    ordered by :func:`_own_ordering`; an asymmetric one raises)."""
+    if seeds.grid is None:
+        return None
+    P = seeds.grid
+    rad = np.full(len(P), np.median(seeds.diameters) / 2 if len(seeds.diameters) else 3.0)
+    if len(seeds.centers):
+        d, k = cKDTree(seeds.centers).query(P)
+        rad = np.where(d < 3 * rad, seeds.diameters[k] / 2, rad)
+    ells = [_local_ellipse(work, p, r, True) for p, r in zip(P, rad)]
+    why = _grid_inconsistency(ells, rows, cols, layout)
+    if why is not None:
         if layout == "asymmetric":
-            raise CircleGridNotFound(
-                f"no whole {cols}x{rows} asymmetric circle grid found (an asymmetric grid must be entirely in view)"
-            )
-        blobs = _blob_candidates(_dark_mask(work, max_dot_px), min_area_px)
-        cand_c = [b.center for b in blobs]
-        cand_e: list = [b.ellipse for b in blobs]
-        for p, dm in zip(seeds.centers, seeds.diameters):
-            cand_c.append(p)
-            cand_e.append(_local_ellipse(work, p, dm / 2, True))
-        if not cand_c:
-            raise CircleGridNotFound(
-                f"found no whole {'dark' if dark else 'bright'} circles; is the grid in view, in focus and lit?"
-            )
-        C = np.array(cand_c, dtype=np.float64)
-        R = np.array([e.b if e is not None else 0.0 for e in cand_e])
-        keep = _dedupe(C, R, cand_e)
-        if len(keep) < 9:
-            raise CircleGridNotFound(
-                f"found {len(keep)} whole {'dark' if dark else 'bright'} circles, a {rows}x{cols} grid needs at least "
-                f"{max(9, int(np.ceil(min_fraction * n_exp)))}: is the grid in view, in focus and lit?"
-            )
-        ellipses = [cand_e[k] for k in keep]
-        P = C[keep]
-        areas = np.array([e.a * e.b for e in ellipses])
-        med = np.median(areas)
-        sel = np.nonzero((areas > med / 6) & (areas < med * 6))[0]
-        assigned, too_big = _best_lattice(P[sel], rows, cols)
-        assigned = {k: int(sel[v]) for k, v in assigned.items()}
-        if too_big is not None:
-            raise CircleGridNotFound(
-                f"the dots form a {too_big[0]}x{too_big[1]} lattice, larger than the expected {cols}x{rows}: "
-                "check the target's rows/cols or remove other circles from view"
-            )
+            raise CircleGridNotFound(f"the asymmetric grid OpenCV ordered is not consistent: {why}")
+        return None
+    if layout == "asymmetric":
+        if any(e is None for e in ells):
+            raise CircleGridNotFound("the asymmetric grid's dots could not all be outlined")
+        return {(k % cols, k // cols): k for k in range(rows * cols)}, ells
+    assigned = {(k % cols, k // cols): k for k, e in enumerate(ells) if e is not None}
+    return _normalise_labels(assigned, P), ells
+
+
+def _own_ordering(work, seeds: "_Seeds", rows, cols, dark, min_area_px, max_dot_px, min_fraction):
+    """The candidates (background-divided blobs and OpenCV's keypoints, deduplicated)
+    ordered by the lattice growth from several seeds: ``(labels, coarse ellipses)``."""
+    n_exp = rows * cols
+    blobs = _blob_candidates(_dark_mask(work, max_dot_px), min_area_px)
+    cand_c = [b.center for b in blobs]
+    cand_e: list = [b.ellipse for b in blobs]
+    for p, dm in zip(seeds.centers, seeds.diameters):
+        cand_c.append(p)
+        cand_e.append(_local_ellipse(work, p, dm / 2, True))
+    if not cand_c:
+        raise CircleGridNotFound(
+            f"found no whole {'dark' if dark else 'bright'} circles; is the grid in view, in focus and lit?"
+        )
+    C = np.array(cand_c, dtype=np.float64)
+    R = np.array([e.b if e is not None else 0.0 for e in cand_e])
+    keep = _dedupe(C, R, cand_e)
+    if len(keep) < 9:
+        raise CircleGridNotFound(
+            f"found {len(keep)} whole {'dark' if dark else 'bright'} circles, a {rows}x{cols} grid needs at least "
+            f"{max(9, int(np.ceil(min_fraction * n_exp)))}: is the grid in view, in focus and lit?"
+        )
+    ellipses = [cand_e[k] for k in keep]
+    P = C[keep]
+    areas = np.array([e.a * e.b for e in ellipses])
+    med = np.median(areas)
+    sel = np.nonzero((areas > med / 6) & (areas < med * 6))[0]
+    assigned, too_big = _best_lattice(P[sel], rows, cols)
+    if too_big is not None:
+        raise CircleGridNotFound(
+            f"the dots form a {too_big[0]}x{too_big[1]} lattice, larger than the expected {cols}x{rows}: "
+            "check the target's rows/cols or remove other circles from view"
+        )
+    return {k: int(sel[v]) for k, v in assigned.items()}, ellipses
+
+
+def _placed_in_grid(assigned, ellipses, rows, cols, origin_dot: bool, min_fraction: float):
+    """The lattice placed in the ``cols × rows`` grid (at the origin dot when it is
+    seen): ``(placed labels, origin candidate or None)``; raises when too few dots or
+    rows/columns are left, or the lattice does not fit."""
+    n_exp = rows * cols
     if len(assigned) < 9:
         raise CircleGridNotFound("the circles found do not form a regular grid")
     origin = None
@@ -795,7 +865,7 @@ def _detect_grid_one(img, rows, cols, dark, layout, origin_dot, min_area_px, max
     keys = np.array(list(placed.keys()))
     if len(np.unique(keys[:, 0])) < 3 or len(np.unique(keys[:, 1])) < 3:
         raise CircleGridNotFound("the visible dots span fewer than 3 rows or columns")
-    return _refined(img, dark, placed, ellipses, absolute=origin is not None)
+    return placed, origin
 
 
 # Passes of the sub-pixel edge fit over each grid dot (each one re-samples the edge
