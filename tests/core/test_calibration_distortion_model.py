@@ -82,9 +82,47 @@ def test_determined_k2_is_kept_and_std_matches_the_scatter():
         obs = _exact_views(cam, poses, rng, 0.02)
         pts = [o.measured_px for o in obs]
         fit, fixed, why = _choose_distortion_model(obs, pts, cam.image_size, _zhang(obs, pts, cam.image_size, None))
-        assert "k2" not in fixed
+        assert fixed == ["k3"]  # a null k3 kept free would multiply k2's sd ~6 times (0.058, not 0.0095)
         k2s.append(fit[1].dist_coeffs[1])
         sds.append(fit[4][5])
     assert abs(np.mean(k2s) - 0.12) < 4 * np.mean(sds) / np.sqrt(len(k2s))
     # the Jacobian standard deviation is the scatter's (within the sampling error of 6 draws)
     assert 0.4 < np.std(k2s, ddof=1) / np.mean(sds) < 2.0
+
+
+def _field_error_px(dist, cam) -> float:
+    """Largest difference over the image between the true lens distortion and ``dist``'s (px)."""
+    u, v = np.meshgrid(np.linspace(0, cam.image_size[0] - 1, 17), np.linspace(0, cam.image_size[1] - 1, 13))
+    xy = cam.undistort_normalized(np.column_stack([u.ravel(), v.ravel()]))
+    est = CameraModel(cam.camera_matrix, np.asarray(dist, float), cam.image_size)
+    return float(np.max(np.linalg.norm(cam.normalized_to_pixels(xy) - est.normalized_to_pixels(xy), axis=1)))
+
+
+def test_k2_two_sigma_from_zero_is_kept_rather_than_biasing_k1():
+    # a small board (140 x 100 mm) 1 m in front of a 640 x 480 camera with k1 -0.08,
+    # k2 0.05 (bench_calibration Part C): k2 is only ~2 sigma from 0. Fixing it at 0 (a
+    # test of significance at 3 sigma did) pulls k1 toward 0 and bends the field.
+    cam = CameraModel.from_focal(6.0, 0.006, (640, 480), (-0.08, 0.05, 0.0, 0.0, 0.0), (322.7, 236.1))
+    xy = np.array([[c * 20.0, r * 20.0] for r in range(6) for c in range(8)])
+    poses = [look_at_pose((70.0, 50.0), 1000.0, t, a, s, off) for t, a, s, off in [
+        (20, 0, 0, (-120, -90)), (35, 60, 10, (120, -90)), (45, 120, -10, (-120, 90)), (30, 180, 5, (120, 90)),
+        (40, 240, 20, (0, 0)), (25, 300, -5, (-150, 0)), (50, 30, 15, (150, 0)), (35, 90, 0, (0, -110)),
+        (40, 150, -15, (0, 110))]]
+    rng = np.random.default_rng(2)
+    obs = []
+    for k, p in enumerate(poses):
+        px = project_plane_points(cam, p, xy, 0.0) + rng.normal(0, 0.01, (len(xy), 2))
+        obs.append(_Observation(f"v{k}", xy, px, np.full(len(xy), np.nan), len(xy)))
+    pts = [o.measured_px for o in obs]
+    k3_fixed = _zhang(obs, pts, cam.image_size, None, ["k3"])
+    both_fixed = _zhang(obs, pts, cam.image_size, None, ["k3", "k2"])
+    z2 = k3_fixed[1].dist_coeffs[1] / k3_fixed[4][5]
+    assert 1.5 < z2 < 3.0  # the case this test is about
+    fit, fixed, why = _choose_distortion_model(obs, pts, cam.image_size, _zhang(obs, pts, cam.image_size, None))
+    assert fixed == ["k3"] and why[0]["coefficient"] == "k3" and "sigma" in why[0]["reason"]
+    k1, k1_sd = fit[1].dist_coeffs[0], fit[4][4]
+    assert abs(k1 - (-0.08)) < 3 * k1_sd
+    # what fixing k2 would have given: k1 many of its standard deviations off, and a field
+    # error well above the chosen model's
+    assert abs(both_fixed[1].dist_coeffs[0] - (-0.08)) > 3 * both_fixed[4][4]
+    assert _field_error_px(fit[1].dist_coeffs, cam) < 0.5 * _field_error_px(both_fixed[1].dist_coeffs, cam)

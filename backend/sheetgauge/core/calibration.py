@@ -11,9 +11,11 @@ What :func:`calibrate` does
    deviations from the column-scaled Jacobian of the whole bundle (OpenCV's own
    under-state poorly determined coefficients by orders of magnitude). Views whose RMS
    is far above the others' are rejected as outliers and the calibration is repeated.
-   Then the distortion model is chosen from the data: k3, then k2, is fixed at 0 when
-   it is not significant (< 3 sigma) or its uncertainty moves the image corners by
-   more than 0.1 px; ``fixed_distortion`` in the record says which and why.
+   Then the distortion model is chosen from the data: k3 is fixed at 0 unless it is
+   significant (3 σ) and its uncertainty moves the image corners by less than 0.1 px;
+   then k2 is fixed at 0 when keeping it free is expected to cost the distortion field
+   more than fixing it (estimate² ≤ 2 σ², Mallows' Cp); ``fixed_distortion`` in the
+   record says which and why.
 3. Beyond the papers, the *perspective bias of ellipse centres*: the centre of the
    ellipse a tilted circle projects to is not the projection of the circle's centre
    (docs/measured-facts.md: 0.13–0.15 px from ~33° of tilt, invisible in the reprojection error). For
@@ -500,16 +502,36 @@ def _intrinsic_std(objp, imgp, cam: CameraModel, rv, tv, fixed: Sequence[str] = 
     return out, cov, s2
 
 
-# A higher-order coefficient is kept only if the data determine it: significantly
-# non-zero, and with an uncertainty that moves the image corners by less than this.
-_DIST_SIGNIFICANCE = 3.0
-_DIST_CORNER_PX = 0.1
+# The distortion model: k3, then k2, is fixed at 0 where the views do not determine it
+# well enough. The two get different rules because their prior odds of being 0 differ.
+#
+# k2 (real lenses seldom have k2 = 0): Mallows' Cp. Fixing a coefficient whose truth
+# is t biases the fitted field by t d (d: the direction in which the refit of the other
+# parameters absorbs it), keeping it free adds variance sigma² d d' (to first order the
+# two models' fields differ by est * d, uncorrelated with the restricted fit), so at
+# every point of the image the expected squared field error is t² |d|² fixed and
+# sigma² |d|² free; est² - sigma² estimates t² without bias, so k2 is kept when
+# est² > 2 sigma². A test of significance at 3 sigma fixed coefficients the data do
+# show: on a small 4 x 11 grid in a 640 x 480 view k2 = 0.026 +- 0.012 (truth 0.05),
+# fixed at 0, pulled k1 from -0.0775 to -0.0752 (truth -0.08) and left a 0.25 px
+# distortion-field error.
+#
+# k3 (0, or negligible, for all but wide-angle lenses; OpenCV users fix it with
+# CALIB_FIX_K3 unless they need it): kept only when significant at 3 sigma and its
+# standard deviation moves the image corners by less than 0.1 px. Cp would keep a null
+# k3 in 16 % of calibrations (P(|z| > sqrt 2)), and k3 trades off almost one to one with
+# k2 (correlation > 0.9), so each of those would multiply k2's standard deviation
+# several times (wide lens, 9 x 11 grid: 0.058 instead of ~0.01).
+_K2_KEEP_Z2 = 2.0  # Cp: keep k2 when est² > 2 sigma²
+_K3_SIGNIFICANCE = 3.0
+_K3_CORNER_PX = 0.1
 
 
 def _choose_distortion_model(obs, points, size, fit):
-    """Fix k3, then k2, at 0 where the views cannot determine them (see
-    :func:`calibrate`). ``fit`` is the result of ``_zhang`` with everything free;
-    returns ``(fit, fixed_names, reasons)``."""
+    """Fix k3, then k2, at 0 where the views do not determine them well enough (the
+    rules above; see :func:`calibrate`). ``fit`` is the result of ``_zhang`` with
+    everything free; returns ``(fit, fixed_names, reasons)``; each reason also gives how far the
+    coefficient's standard deviation moves the image corners (``corner_effect_px``)."""
     fixed: list[str] = []
     reasons: list[dict] = []
     w, h = size
@@ -524,12 +546,18 @@ def _choose_distortion_model(obs, points, size, fit):
         why = None
         if not np.isfinite(std):
             why = "not determined at all by the views"
-        elif abs(val) < _DIST_SIGNIFICANCE * std:
-            why = f"not significant: estimate {val:.4g} with standard deviation {std:.3g} (< {_DIST_SIGNIFICANCE:g} sigma)"
-        elif corner_px > _DIST_CORNER_PX:
+        elif name == "k3" and abs(val) < _K3_SIGNIFICANCE * std:
+            why = f"not significant: estimate {val:.4g} with standard deviation {std:.3g} (< {_K3_SIGNIFICANCE:g} sigma)"
+        elif name == "k3" and corner_px > _K3_CORNER_PX:
             why = (
                 f"too poorly determined over the field: its standard deviation {std:.3g} moves the image corners by "
-                f"{corner_px:.3g} px (> {_DIST_CORNER_PX} px); the views cover too little of the image"
+                f"{corner_px:.3g} px (> {_K3_CORNER_PX} px); the views cover too little of the image"
+            )
+        elif name == "k2" and val**2 <= _K2_KEEP_Z2 * std**2:
+            why = (
+                f"not worth its variance: estimate {val:.4g} with standard deviation {std:.3g} "
+                f"({abs(val) / std:.2f} sigma <= sqrt({_K2_KEEP_Z2:g})): free, it would add more uncertainty to "
+                "the distortion field than fixing it is expected to bias it"
             )
         if why is None:
             break  # keep it, and the lower orders with it
@@ -537,7 +565,6 @@ def _choose_distortion_model(obs, points, size, fit):
         reasons.append({"coefficient": name, "estimate": val, "std": std, "corner_effect_px": float(corner_px), "reason": why})
         fit = _zhang(obs, points, size, None, fixed)
     return fit, fixed, reasons
-
 
 
 def _to_size(image: np.ndarray) -> tuple[int, int]:
@@ -685,10 +712,12 @@ def calibrate(
     detections : reuse a :func:`detect_calibration_targets` result (``images``,
         ``target`` and ``plane_image`` are then ignored).
     distortion_model : ``"auto"`` (default) fixes k3, then k2, at 0 when the views do
-        not determine them: when the estimate is below 3 standard deviations, or its
-        standard deviation moves the image corners by more than 0.1 px (views that cover
-        too little of the field, or a long lens). The record's ``fixed_distortion``
-        lists what was fixed and why. ``"full"`` keeps all five coefficients free.
+        not determine them (views that cover too little of the field, or a long lens):
+        k3 when its estimate is below 3 standard deviations or its standard deviation
+        moves the image corners by more than 0.1 px; k2 when its estimate is within
+        sqrt(2) standard deviations of 0 (free, it would cost the field more than
+        fixing it). The record's ``fixed_distortion`` lists what was fixed
+        and why. ``"full"`` keeps all five coefficients free.
 
     Raises
     ------
