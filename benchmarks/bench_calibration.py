@@ -18,12 +18,16 @@ level of read noise), calibrates, and compares with the truth.
 Part C renders printed grids on a cluttered, dimly and unevenly lit bench (640 x 480,
 blur, noise, partly out of view) and sets SheetGauge beside plain OpenCV: the images
 in which each finds the grid, and the cameras (fx, fy, cx, cy, distortion, camera
-height) each gets, against the truth, on its own images and on the images both found.
+height) each gets, against the truth, on the images both found and on its own. Every
+set is drawn several times (other poses, clutter and noise): from one draw of 12 small
+views the principal point is a coin toss, so the components are compared by their mean
+|error| over the draws.
 Part D: the small coded board's centres at 55 degrees of tilt (radial-edge vs
 bias-corrected ellipse centre).
 
 Run: ``python benchmarks/bench_calibration.py`` (``--quick`` for a shorter run,
 ``--seeds=N`` for N extra noise draws of each coded-board calibration, default 3;
+``--c-draws=N`` for N draws of every Part C set, default 4;
 ``--only-c`` / ``--only-d`` print one part without writing RESULTS.md; ``--only-cd``
 reruns Parts C and D and keeps the stored Parts A and B, saying so).
 """
@@ -439,156 +443,211 @@ def _height_of(rvec, tvec) -> float:
     return float(abs(R[:, 2] @ np.asarray(tvec, float).ravel()))
 
 
-def _cam_cells(K, D, height, cam, plane) -> list[str]:
-    """fx / fy error (%), cx, cy error (px), distortion-field error (px), k1 (truth), height error (mm)."""
-    from sheetgauge.core.camera import CameraModel
-
-    if K is None:
-        return ["—"] * 4
-    est = CameraModel(np.asarray(K, float), np.asarray(D, float).ravel()[:5], cam.image_size)
-    return [
-        f"{100 * (K[0, 0] - cam.fx) / cam.fx:+.3f} / {100 * (K[1, 1] - cam.fy) / cam.fy:+.3f}",
-        f"{K[0, 2] - cam.camera_matrix[0, 2]:+.2f}, {K[1, 2] - cam.camera_matrix[1, 2]:+.2f}",
-        f"{_dist_field_error(est, cam):.3f} (k1 {est.dist_coeffs[0]:+.4f})",
-        "—" if not np.isfinite(height) else f"{height - plane.camera_height_mm:+.2f}",
-    ]
-
-
 def part_c() -> tuple[str, dict]:
-    """Simulated photographs of printed grids among clutter: the images in which
-    OpenCV finds the grid and those in which SheetGauge does, and the cameras each
-    gets, both against the truth: OpenCV's ``calibrateCamera`` on its own images and
-    SheetGauge's ``calibrate`` on its own, and both on the images where both found the
-    whole grid (the same views, each with its own centres)."""
-    from dataclasses import replace
-
-    from sheetgauge.core.calibration import CalibrationError
+    """Simulated photographs of printed grids among clutter, ``C_DRAWS`` independent
+    draws of each set (poses, clutter, light and noise): the images in which OpenCV
+    finds the grid and those in which SheetGauge does, and the cameras each gets against
+    the truth: OpenCV's ``calibrateCamera`` and SheetGauge's ``calibrate`` on the images
+    where both found the whole grid (the same views, each with its own centres), and each
+    on its own images. One draw's comparison of a poorly determined component (the
+    principal point from 12 small views) is a coin toss; the mean |error| over the draws
+    per component is what is compared."""
     from sheetgauge.core.camera import CameraModel, PlanePose
     from sheetgauge.sim.sensor import Sensor
-    from sheetgauge.sim.targets import Clutter, render_target, target_pose
 
     cam = CameraModel.from_focal(6.0, 0.006, (640, 480), (-0.08, 0.05, 0.0, 0.0, 0.0), (322.7, 236.1))
     plane = PlanePose(np.array([0.01, -0.02, 0.0]), np.array([0.0, 0.0, 1000.0]))
     sensor = Sensor(blur_sigma_px=1.3, read_noise_dn=2.5)
     n_img = 6 if QUICK else 15
-    det_rows, cam_rows, centre_rows, summary = [], [], [], {}
+    det_rows, cam_rows, own_rows, centre_rows, summary = [], [], [], [], {}
     t_sg, t_cv = [], []
     for label, tgt, bright in _clutter_sets():
-        rng = np.random.default_rng(11)
-        imgs, truths = [], []
-        for k in range(n_img):
-            pose = target_pose(plane, tgt, center_xy_mm=(rng.uniform(-150, 150), rng.uniform(-110, 110)),
-                               rotation_deg=float(rng.uniform(-40, 40)), tilt_deg=float(rng.uniform(15, 50)),
-                               tilt_axis_deg=float(rng.uniform(0, 180)), lift_mm=float(rng.uniform(0, 250)))
-            im, tr = render_target(cam, tgt, pose, sensor=sensor, seed=100 + k, clutter=Clutter(seed=k, level=float(rng.uniform(0.35, 0.8))),
-                                   bright_dots=bright)
-            imgs.append((f"img{k:02d}", im))
-            truths.append(tr)
-        flat = target_pose(plane, tgt, center_xy_mm=(10.0, -5.0), rotation_deg=3.0)
-        pim, ptr = render_target(cam, tgt, flat, sensor=sensor, seed=99, clutter=Clutter(seed=99), bright_dots=bright)
-        n_all = tgt.rows * tgt.cols
-        spec_json = {**tgt.to_dict(), "polarity": "bright" if bright else "dark"}
-        obj = np.column_stack([tgt.object_points_mm(), np.zeros(n_all)]).astype(np.float32)
-        in_view = sum(all(p.in_image for p in tr.points) for tr in truths)
-        # OpenCV as a user calls it
-        cv_pts = {}
-        for nm, im in imgs:
-            t0 = time.perf_counter()
-            c = _opencv_grid(im, tgt, bright)
-            t_cv.append(time.perf_counter() - t0)
-            if c is not None:
-                cv_pts[nm] = c
-        cv_plane = _opencv_grid(pim, tgt, bright)
-        # SheetGauge: one detection pass, shared by every calibration below
-        t0 = time.perf_counter()
-        det = detect_calibration_targets(imgs, spec_json, pim)
-        t_sg.append((time.perf_counter() - t0) / (len(imgs) + 1))
-        sg_whole = [o.name for o in det.views if len(o.object_mm) == n_all]
-        # centres against the true projections (SheetGauge: the ellipse centre with the
-        # perspective bias removed from the true pose, what the calibration converges to)
-        from sheetgauge.core.calibration import ellipse_center_bias
-
-        by_tr = {nm: tr for (nm, _), tr in zip(imgs, truths)}
-        e_cv, e_sg = [], []
-        radii = tgt.radii_mm()
-        for o in det.views:
-            # each dot paired with the nearest true ellipse centre (a grid is labelled up
-            # to its symmetry), the bias from the true pose at that dot
-            tr = by_tr[o.name]
-            tp = np.array([q.center_px for q in tr.points])
-            j = cKDTree(np.array([q.ellipse_center_px for q in tr.points])).query(o.measured_px)[1]
-            xy = np.array([tr.points[i].xy_mm for i in j])
-            bias = ellipse_center_bias(cam, np.array(tr.pattern_rvec), np.array(tr.pattern_tvec), xy, radii[j])
-            e_sg.append(np.linalg.norm(o.measured_px - bias - tp[j], axis=1))
-        for nm, c in cv_pts.items():
-            e_cv.append(_match(c, np.array([q.center_px for q in by_tr[nm].points])))
-        rms = lambda e: "—" if not e else f"{np.sqrt(np.mean(np.concatenate(e) ** 2)):.4f}"  # noqa: E731
-
-        def cv_cam(names):
-            if len(names) < 3:
-                return None, None, np.nan
-            _, K, D, _, _ = cv2.calibrateCamera([obj] * len(names), [cv_pts[n].astype(np.float32) for n in names], cam.image_size, None, None)
-            h = np.nan
-            if cv_plane is not None:
-                _, rv, tv = cv2.solvePnP(obj, cv_plane, K, D)
-                h = _height_of(rv, tv)
-            return K, D, h
-
-        def sg_cam(names):
-            keep = [o for o in det.views if o.name in names]
-            if len(keep) < 3:
-                return None, None, np.nan, 0
-            try:
-                r = calibrate([], spec_json, pim, detections=replace(det, views=tuple(keep)))
-            except CalibrationError as exc:
-                print(label, "SheetGauge calibration failed:", exc, flush=True)
-                return None, None, np.nan, 0
-            return r.camera.camera_matrix, r.camera.dist_coeffs, r.plane.camera_height_mm, len(r.per_image)
-
-        common = [nm for nm in cv_pts if nm in sg_whole]
-        Kc, Dc, hc = cv_cam(list(cv_pts))
-        Ks, Ds, hs, n_used = sg_cam([o.name for o in det.views])
-        Kc2, Dc2, hc2 = cv_cam(common)
-        Ks2, Ds2, hs2, _ = sg_cam(common)
-        det_rows.append([label, f"{n_img} ({in_view} whole in view)", f"{len(cv_pts)}", f"{len(sg_whole)}",
-                         f"{len(det.views)} ({n_used} used)", "yes" if len(sg_whole) >= len(cv_pts) else "NO"])
+        draws = [_c_draw(cam, plane, sensor, tgt, bright, n_img, s, t_sg, t_cv) for s in range(C_DRAWS)]
         short = label.split(" (")[0] + (" white on black" if bright else "")
-        cam_rows.append([short, f"OpenCV, its {len(cv_pts)} images", *_cam_cells(Kc, Dc, hc, cam, plane)])
-        cam_rows.append([short, f"SheetGauge, its {n_used} images", *_cam_cells(Ks, Ds, hs, cam, plane)])
-        cam_rows.append([short, f"OpenCV, the {len(common)} common images", *_cam_cells(Kc2, Dc2, hc2, cam, plane)])
-        cam_rows.append([short, f"SheetGauge, the {len(common)} common images", *_cam_cells(Ks2, Ds2, hs2, cam, plane)])
-        centre_rows.append([short, rms(e_cv), rms(e_sg)])
-        f_err = lambda K: None if K is None else max(abs(K[0, 0] - cam.fx) / cam.fx, abs(K[1, 1] - cam.fy) / cam.fy) * 100  # noqa: E731
-        summary[label] = dict(opencv=len(cv_pts), sheetgauge=len(sg_whole), sheetgauge_any=len(det.views), common=len(common),
-                              cv_f=f_err(Kc), sg_f=f_err(Ks), cv_f_common=f_err(Kc2), sg_f_common=f_err(Ks2),
-                              cv_h=hc - plane.camera_height_mm, sg_h=hs - plane.camera_height_mm,
-                              cv_h_common=hc2 - plane.camera_height_mm, sg_h_common=hs2 - plane.camera_height_mm)
-    ok_all = all(v["sheetgauge"] >= v["opencv"] for v in summary.values())
+        tot = lambda key: sum(d[key] for d in draws)  # noqa: E731
+        ok = all(d["sg_whole"] >= d["cv_whole"] for d in draws)
+        det_rows.append([label, f"{tot('n')} ({tot('in_view')} whole in view)", tot("cv_whole"), tot("sg_whole"),
+                         f"{tot('sg_any')} ({tot('sg_used')} used)", "yes" if ok else "NO"])
+        verdicts = _no_worse([d["cv_common"] for d in draws], [d["sg_common"] for d in draws])
+        cam_rows += _mean_rows(short, f"the common images ({tot('n_common')} in {C_DRAWS} draws)",
+                               [d["cv_common"] for d in draws], [d["sg_common"] for d in draws], verdicts)
+        own_rows += _mean_rows(short, "its own images", [d["cv_own"] for d in draws], [d["sg_own"] for d in draws], None)
+        centre_rows.append([short, _rms([e for d in draws for e in d["e_cv"]]), _rms([e for d in draws for e in d["e_sg"]])])
+        summary[label] = dict(detection_ok=ok, no_worse=verdicts, draws=[{k: v for k, v in d.items() if not k.startswith("e_")} for d in draws])
+    ok_all = all(v["detection_ok"] for v in summary.values())
+    worse = [f"{k.split(' (')[0]}: {c}" for k, v in summary.items() for c, w in zip(_C_COMPONENTS, v["no_worse"]) if w.startswith("NO")]
     lines = [
         "\nSimulated photographs of printed grids on a cluttered bench (cables, a dark cushion, other dark and bright "
         "objects), uneven and dim light (level 0.35–0.8, ±25 % gradient), blur σ 1.3 px, 2.5 grey levels of noise, "
-        "640×480, f = 1000 px, k1 −0.08, k2 0.05, board 1.0–0.75 m away and tilted 15–50°, some partly out of view. "
+        "640×480, f = 1000 px, k1 −0.08, k2 0.05, board 1.0–0.75 m away and tilted 15–50°, some partly out of view; "
+        f"{C_DRAWS} independent draws of every set ({n_img} images and a plane image each: other poses, clutter, light "
+        "and noise; draw 0 is the single draw of earlier runs). "
         "'OpenCV': `cv2.findCirclesGrid` with its default blob detector (the image inverted for white dots). "
         "'SheetGauge': `detect_calibration_targets` (OpenCV-seeded grid detection, sub-pixel edge fit); a modified grid "
         "partly in view is still used (its origin dot identifies the dots).\n",
         md_table(["target set", "images", "OpenCV finds the whole grid", "SheetGauge finds the whole grid",
-                  "SheetGauge finds the grid (whole or with its origin dot)", "SheetGauge ≥ OpenCV"], det_rows),
-        f"\nSheetGauge ≥ OpenCV on every set: {'yes' if ok_all else 'NO'}. Detection time per image: SheetGauge median "
-        f"{np.median(t_sg):.2f} s, `cv2.findCirclesGrid` median {np.median(t_cv):.3f} s in the same run "
-        f"(ratio {np.median(t_sg) / np.median(t_cv):.0f}×; timings on a shared, loaded 2-core machine).\n",
-        "\nThe cameras against the truth. OpenCV: `cv2.calibrateCamera` (5 distortion coefficients free) on OpenCV's "
-        "centres, the height from `cv2.solvePnP` on its centres in the plane image; SheetGauge: `calibrate` (its "
-        "distortion-model choice, the ellipse-centre bias removed). 'common images': the views in which both found the "
-        "whole grid, each with its own centres. Distortion-field error: the largest difference over the image "
-        "between the estimated and the true lens distortion (px).\n",
-        md_table(["target set", "camera from", "fx / fy error (%)", "cx, cy error (px)", "distortion-field error (px)",
-                  "camera height error (mm)"], cam_rows),
-        "\nCentres against the true projections, RMS over every dot each found (px): OpenCV's blob centres, "
-        "SheetGauge's ellipse centres with the perspective bias removed (computed from the true pose).\n",
+                  "SheetGauge finds the grid (whole or with its origin dot)", "SheetGauge ≥ OpenCV in every draw"], det_rows),
+        f"\nSheetGauge ≥ OpenCV on every set: {'yes' if ok_all else 'NO'}. Detection CPU time per image (process time, "
+        f"all threads): SheetGauge median {np.median(t_sg):.3f} s, `cv2.findCirclesGrid` median {np.median(t_cv):.4f} s "
+        f"in the same loop (ratio {np.median(t_sg) / np.median(t_cv):.0f}×).\n",
+        "\nThe cameras against the truth, from the same images: in each draw the views in which both found the whole "
+        "grid, each with its own centres. OpenCV: `cv2.calibrateCamera` (5 distortion coefficients free), the height "
+        "from `cv2.solvePnP` on its centres in the plane image; SheetGauge: `calibrate` (its distortion-model choice, "
+        "the ellipse-centre bias removed). Each cell: the mean |error| over the draws (the per-draw errors in brackets). "
+        "Distortion-field error: the largest difference over the image between the estimated and the true lens "
+        "distortion (px). 'SheetGauge no worse': 'yes' where its mean |error| is at most OpenCV's; 'within noise' where "
+        "it is larger by less than two standard errors of the per-draw differences of |error| (the draws cannot tell "
+        "the two apart); 'NO' otherwise.\n",
+        md_table(["target set", "camera from", *_C_COMPONENTS], cam_rows),
+        f"\nSheetGauge's camera no worse than OpenCV's from the same images on every component: "
+        f"{'yes' if not worse else 'NO (' + '; '.join(worse) + ')'}.\n",
+        "\nEach on its own images (SheetGauge's include the views with part of a modified grid in view), mean |error| "
+        "over the draws:\n",
+        md_table(["target set", "camera from", *_C_COMPONENTS], own_rows),
+        "\nCentres against the true projections, RMS over every dot each found in every draw (px): OpenCV's blob "
+        "centres, SheetGauge's ellipse centres with the perspective bias removed (computed from the true pose).\n",
         md_table(["target set", "OpenCV (px)", "SheetGauge (px)"], centre_rows),
     ]
-    summary["_speed"] = dict(sg_s=float(np.median(t_sg)), cv_s=float(np.median(t_cv)))
+    summary["_speed"] = dict(sg_cpu_s=float(np.median(t_sg)), cv_cpu_s=float(np.median(t_cv)))
     return "\n".join(lines), summary
+
+
+# Part C: independent draws of every target set (``--c-draws=N``).
+C_DRAWS = int(next((a.split("=")[1] for a in sys.argv if a.startswith("--c-draws=")), "2" if QUICK else "4"))
+_C_COMPONENTS = ("fx error (%)", "fy error (%)", "cx error (px)", "cy error (px)", "distortion-field error (px)",
+                 "camera height error (mm)")
+
+
+def _c_draw(cam, plane, sensor, tgt, bright, n_img, s, t_sg, t_cv) -> dict:
+    """One draw of a Part C set: render, detect (both), calibrate (both); component
+    errors as ``_cam_errors``, centre errors, counts. CPU times appended to t_sg, t_cv."""
+    from dataclasses import replace
+
+    from sheetgauge.core.calibration import CalibrationError, ellipse_center_bias
+    from sheetgauge.sim.targets import Clutter, render_target, target_pose
+
+    rng = np.random.default_rng(11 + s)  # draw 0: the poses of earlier single-draw runs
+    off = 1000 * s
+    imgs, truths = [], []
+    for k in range(n_img):
+        pose = target_pose(plane, tgt, center_xy_mm=(rng.uniform(-150, 150), rng.uniform(-110, 110)),
+                           rotation_deg=float(rng.uniform(-40, 40)), tilt_deg=float(rng.uniform(15, 50)),
+                           tilt_axis_deg=float(rng.uniform(0, 180)), lift_mm=float(rng.uniform(0, 250)))
+        im, tr = render_target(cam, tgt, pose, sensor=sensor, seed=100 + k + off,
+                               clutter=Clutter(seed=k + off, level=float(rng.uniform(0.35, 0.8))), bright_dots=bright)
+        imgs.append((f"img{k:02d}", im))
+        truths.append(tr)
+    flat = target_pose(plane, tgt, center_xy_mm=(10.0, -5.0), rotation_deg=3.0)
+    pim, _ = render_target(cam, tgt, flat, sensor=sensor, seed=99 + off, clutter=Clutter(seed=99 + off), bright_dots=bright)
+    n_all = tgt.rows * tgt.cols
+    spec_json = {**tgt.to_dict(), "polarity": "bright" if bright else "dark"}
+    obj = np.column_stack([tgt.object_points_mm(), np.zeros(n_all)]).astype(np.float32)
+    cv_pts = {}
+    for nm, im in imgs:
+        t0 = time.process_time()
+        c = _opencv_grid(im, tgt, bright)
+        t_cv.append(time.process_time() - t0)
+        if c is not None:
+            cv_pts[nm] = c
+    cv_plane = _opencv_grid(pim, tgt, bright)
+    t0 = time.process_time()
+    det = detect_calibration_targets(imgs, spec_json, pim)
+    t_sg.append((time.process_time() - t0) / (len(imgs) + 1))
+    sg_whole = [o.name for o in det.views if len(o.object_mm) == n_all]
+    # centres against the true projections: each dot paired with the nearest true ellipse
+    # centre (a grid is labelled up to its symmetry), the bias from the true pose there
+    by_tr = {nm: tr for (nm, _), tr in zip(imgs, truths)}
+    e_sg, e_cv = [], []
+    for o in det.views:
+        tr = by_tr[o.name]
+        tp = np.array([q.center_px for q in tr.points])
+        j = cKDTree(np.array([q.ellipse_center_px for q in tr.points])).query(o.measured_px)[1]
+        xy = np.array([tr.points[i].xy_mm for i in j])
+        bias = ellipse_center_bias(cam, np.array(tr.pattern_rvec), np.array(tr.pattern_tvec), xy, tgt.radii_mm()[j])
+        e_sg.append(np.linalg.norm(o.measured_px - bias - tp[j], axis=1))
+    for nm, c in cv_pts.items():
+        e_cv.append(_match(c, np.array([q.center_px for q in by_tr[nm].points])))
+
+    def cv_cam(names):
+        if len(names) < 3:
+            return None
+        _, K, D, _, _ = cv2.calibrateCamera([obj] * len(names), [cv_pts[n].astype(np.float32) for n in names], cam.image_size, None, None)
+        h = np.nan
+        if cv_plane is not None:
+            _, rv, tv = cv2.solvePnP(obj, cv_plane, K, D)
+            h = _height_of(rv, tv)
+        return _cam_errors(K, D, h, cam, plane)
+
+    def sg_cam(names):
+        keep = [o for o in det.views if o.name in names]
+        if len(keep) < 3:
+            return None, 0
+        try:
+            r = calibrate([], spec_json, pim, detections=replace(det, views=tuple(keep)))
+        except CalibrationError as exc:
+            print(tgt.rows, tgt.cols, "draw", s, "SheetGauge calibration failed:", exc, flush=True)
+            return None, 0
+        return _cam_errors(r.camera.camera_matrix, r.camera.dist_coeffs, r.plane.camera_height_mm, cam, plane), len(r.per_image)
+
+    common = [nm for nm in cv_pts if nm in sg_whole]
+    sg_own, n_used = sg_cam([o.name for o in det.views])
+    return dict(n=n_img, in_view=sum(all(p.in_image for p in tr.points) for tr in truths), cv_whole=len(cv_pts),
+                sg_whole=len(sg_whole), sg_any=len(det.views), sg_used=n_used, n_common=len(common),
+                cv_common=cv_cam(common), sg_common=sg_cam(common)[0], cv_own=cv_cam(list(cv_pts)), sg_own=sg_own,
+                e_sg=e_sg, e_cv=e_cv)
+
+
+def _cam_errors(K, D, height, cam, plane) -> list[float]:
+    """Signed errors in the order of ``_C_COMPONENTS`` (the distortion field's is a maximum)."""
+    from sheetgauge.core.camera import CameraModel
+
+    est = CameraModel(np.asarray(K, float), np.asarray(D, float).ravel()[:5], cam.image_size)
+    K0 = cam.camera_matrix
+    return [100 * (K[0, 0] - K0[0, 0]) / K0[0, 0], 100 * (K[1, 1] - K0[1, 1]) / K0[1, 1], K[0, 2] - K0[0, 2],
+            K[1, 2] - K0[1, 2], _dist_field_error(est, cam), height - plane.camera_height_mm]
+
+
+_C_FORMATS = ("{:.3f}", "{:.3f}", "{:.2f}", "{:.2f}", "{:.3f}", "{:.2f}")
+
+
+def _no_worse(cv: list, sg: list) -> list[str]:
+    """Per component: is SheetGauge's mean |error| over the draws at most OpenCV's
+    ('yes'), larger by less than two standard errors of the paired differences of
+    |error| ('within noise'), or larger ('NO')? Draws where either failed, or a
+    component is not finite (no plane-image height), are left out of it."""
+    pairs = [(c, s) for c, s in zip(cv, sg) if c is not None and s is not None]
+    if not pairs:
+        return ["—"] * len(_C_COMPONENTS)
+    C = np.abs(np.array([p[0] for p in pairs], float))
+    S = np.abs(np.array([p[1] for p in pairs], float))
+    out = []
+    for k in range(C.shape[1]):
+        d = (S[:, k] - C[:, k])[np.isfinite(S[:, k] - C[:, k])]  # per component: a draw without a height drops only that
+        if not len(d):
+            out.append("—")
+            continue
+        se = d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else np.inf
+        out.append("yes" if d.mean() <= 0 else ("within noise" if d.mean() < 2 * se else "NO"))
+    return out
+
+
+def _mean_rows(short: str, which: str, cv: list, sg: list, verdicts: list[str] | None) -> list[list[str]]:
+    def cells(errs):
+        ok = [e for e in errs if e is not None]
+        if not ok:
+            return ["—"] * len(_C_COMPONENTS)
+        A = np.array(ok)
+        return [f"{fmt.format(np.nanmean(np.abs(A[:, k])))} ({', '.join(fmt.format(v) if np.isfinite(v) else '—' for v in A[:, k])})"
+                for k, fmt in enumerate(_C_FORMATS)]
+
+    rows = [[short, f"OpenCV, {which}", *cells(cv)], [short, f"SheetGauge, {which}", *cells(sg)]]
+    if verdicts is not None:
+        rows.append([short, "SheetGauge no worse", *verdicts])
+    return rows
+
+
+def _rms(errs: list) -> str:
+    return "—" if not errs else f"{np.sqrt(np.mean(np.concatenate(errs) ** 2)):.4f}"
 
 
 def part_d() -> tuple[str, dict]:
