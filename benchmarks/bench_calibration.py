@@ -701,6 +701,8 @@ def main() -> None:
 
         old = (RESULTS_DIR / "calibration.md").read_text(encoding="utf-8")
         run = old.split("_Run: ", 1)[1].split(";", 1)[0]
+        if "Parts A and B are the run of " in old:  # the stored section was itself an --only-cd run
+            run = old.split("Parts A and B are the run of ", 1)[1].split(", not rerun", 1)[0]
         ab = old.split("### Part A:", 1)[1].split("\n### Part C:", 1)[0].split("\nTotal ", 1)[0].rstrip()
         c, _ = part_c()
         d, _ = part_d()
