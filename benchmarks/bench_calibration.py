@@ -27,7 +27,7 @@ bias-corrected ellipse centre).
 
 Run: ``python benchmarks/bench_calibration.py`` (``--quick`` for a shorter run,
 ``--seeds=N`` for N extra noise draws of each coded-board calibration, default 3;
-``--c-draws=N`` for N draws of every Part C set, default 4;
+``--c-draws=N`` for N draws of every Part C set, default 8;
 ``--only-c`` / ``--only-d`` print one part without writing RESULTS.md; ``--only-cd``
 reruns Parts C and D and keeps the stored Parts A and B, saying so).
 """
@@ -473,9 +473,9 @@ def part_c() -> tuple[str, dict]:
                                [d["cv_common"] for d in draws], [d["sg_common"] for d in draws], verdicts)
         own_rows += _mean_rows(short, "its own images", [d["cv_own"] for d in draws], [d["sg_own"] for d in draws], None)
         centre_rows.append([short, _rms([e for d in draws for e in d["e_cv"]]), _rms([e for d in draws for e in d["e_sg"]])])
-        summary[label] = dict(detection_ok=ok, no_worse=verdicts, draws=[{k: v for k, v in d.items() if not k.startswith("e_")} for d in draws])
+        summary[label] = dict(short=short, detection_ok=ok, no_worse=verdicts, draws=[{k: v for k, v in d.items() if not k.startswith("e_")} for d in draws])
     ok_all = all(v["detection_ok"] for v in summary.values())
-    worse = [f"{k.split(' (')[0]}: {c}" for k, v in summary.items() for c, w in zip(_C_COMPONENTS, v["no_worse"]) if w.startswith("NO")]
+    worse = [f"{v['short']}: {c}" for v in summary.values() for c, w in zip(_C_COMPONENTS, v["no_worse"]) if w.startswith("NO")]
     lines = [
         "\nSimulated photographs of printed grids on a cluttered bench (cables, a dark cushion, other dark and bright "
         "objects), uneven and dim light (level 0.35–0.8, ±25 % gradient), blur σ 1.3 px, 2.5 grey levels of noise, "
@@ -513,7 +513,7 @@ def part_c() -> tuple[str, dict]:
 
 
 # Part C: independent draws of every target set (``--c-draws=N``).
-C_DRAWS = int(next((a.split("=")[1] for a in sys.argv if a.startswith("--c-draws=")), "2" if QUICK else "4"))
+C_DRAWS = int(next((a.split("=")[1] for a in sys.argv if a.startswith("--c-draws=")), "2" if QUICK else "8"))
 _C_COMPONENTS = ("fx error (%)", "fy error (%)", "cx error (px)", "cy error (px)", "distortion-field error (px)",
                  "camera height error (mm)")
 
