@@ -172,9 +172,9 @@ def shots():
     for old in SHOTS.glob("FAILED-*.png"):  # from an earlier run
         old.unlink()
 
-    def take(page, name: str):
+    def take(page, name: str, full_page: bool = False):
         page.wait_for_timeout(300)  # let the spring animation of the viewer settle
-        page.screenshot(path=str(SHOTS / f"{name}.png"))
+        page.screenshot(path=str(SHOTS / f"{name}.png"), full_page=full_page)
 
     return take
 

@@ -72,7 +72,7 @@ def test_spc_charts_and_a_gauge_rr_study(page, server, shots):
     assert page.inner_text("[data-testid=spc-cpk]") == f"{s['capability']['cpk']:.2f}"
     assert page.inner_text("[data-testid=spc-ppk]") == f"{s['capability']['ppk']:.2f}"
     assert "rule 1" in page.inner_text("[data-testid=spc-rules]")
-    shots(page, "qa-spc-charts")
+    shots(page, "qa-spc-charts", full_page=True)  # the histogram is below the fold
 
     # a gauge R&R study: created in the form, its 90 readings tagged through the API
     page.goto(f"{server.url}/#/quality/studies")
