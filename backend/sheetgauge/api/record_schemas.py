@@ -163,6 +163,8 @@ class DimensionOut(_Open):
     datums: list[str] | None = Field(None, description="position: the named lines B, C of the datum frame")
     dx: float | None = Field(None, description="position: centre deviation along datum B, in `units`")
     dy: float | None = Field(None, description="position: centre deviation across datum B, in `units`")
+    u_dx: float | None = Field(None, description="position: standard uncertainty of `dx`, in `units`")
+    u_dy: float | None = Field(None, description="position: standard uncertainty of `dy`, in `units`")
     unit: Literal["deg"] | None = Field(None, description="angle: the value's unit (degrees)")
     fit: Literal["mcc", "mic"] | None = Field(
         None, description="round-hole dimensions: the associated circle when not least squares (minimum "
