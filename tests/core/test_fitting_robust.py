@@ -95,3 +95,61 @@ def test_median_and_percentile_are_numpys_to_the_bit():
         assert median(x) == np.median(x)
         for q in (0.0, 2.0, 50.0, 98.0, 99.9, 100.0):
             assert percentile(x, q) == np.percentile(x, q), (len(x), q)
+
+
+def test_rounded_rect_solver_is_least_squares_lm_to_the_bit():
+    """``_rr_solve`` calls MINPACK through ``leastsq`` with ``least_squares(method='lm')``'s
+    settings (its wrappers cost as much as a fit on a few hundred points): MINPACK
+    takes the same steps (the points it evaluates) and ends on the same solution as
+    ``least_squares`` on the same residuals and Jacobian, to the bit, for slots and
+    rectangles (a scipy that changed its defaults would fail here)."""
+    import sheetgauge.core.fitting as fitting
+    from scipy.optimize import least_squares
+
+    from sheetgauge.core.fitting import _PHI_START_BOUND, _rr_params, _rr_solve, _RRModel, _rr_start
+
+    rng = np.random.default_rng(11)
+    for slot, (A, B, rc) in ((True, (25.0, 6.0, 6.0)), (False, (30.0, 12.0, 3.0)), (False, (18.0, 15.0, 0.5))):
+        th = rng.uniform(-1.0, 1.0)
+        t = rng.uniform(0, 1, 400)
+        # points on the outline: sample the box boundary by angle, snapped to the distance
+        ang = 2 * np.pi * t
+        loc = np.column_stack([A * np.cos(ang), B * np.sin(ang)])
+        p = np.array([3.0, -2.0, 0.0, A, B, rc])
+        for _ in range(30):  # Newton steps onto the zero set along the ray
+            d = rounded_rect_distance(loc, p)
+            loc -= d[:, None] * loc / np.maximum(np.hypot(*loc.T), 1e-9)[:, None] * 0.9
+        R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+        P = loc @ R.T + [40.0, 25.0] + rng.normal(0, 0.02, loc.shape)
+        start = _rr_start(P, None)
+        cx, cy, th0, A0, B0, rc0 = start
+        phi = [] if slot else [np.arcsin(np.clip(2 * rc0 / B0 - 1, -_PHI_START_BOUND, _PHI_START_BOUND))]
+        x0 = np.array([cx, cy, th0, A0, B0] + phi)
+        m = _RRModel(P, slot)
+        path_ref, path = [], []
+        ref = least_squares(lambda x: path_ref.append(x.copy()) or m.fun(x), x0, jac=m.jac, method="lm").x
+
+        class Recording(_RRModel):
+            def fun(self, x):
+                path.append(x.copy())
+                return super().fun(x)
+
+        orig = fitting._RRModel
+        fitting._RRModel = Recording
+        try:
+            got = _rr_solve(P, start, slot)
+        finally:
+            fitting._RRModel = orig
+        # least_squares evaluates x0 once, leastsq (its shape check) and the solve's own
+        # finiteness check twice more
+        uniq = [x for i, x in enumerate(path) if i == 0 or not np.array_equal(x, path[i - 1])]
+        uniq_ref = [x for i, x in enumerate(path_ref) if i == 0 or not np.array_equal(x, path_ref[i - 1])]
+        assert len(uniq) == len(uniq_ref) > 3 and all(np.array_equal(a, b) for a, b in zip(uniq, uniq_ref))
+        cx, cy, th1, A1, B1, rc1 = _rr_params(ref, slot)
+        A1, B1 = abs(A1), abs(B1)
+        if B1 > A1:
+            th1, A1, B1 = th1 + np.pi / 2, B1, A1
+        th1 = (th1 + np.pi / 2) % np.pi - np.pi / 2
+        assert np.array_equal(got, np.array([cx, cy, th1, A1, B1, min(abs(rc1), B1)])), (slot, A, B, rc)
+        fit = fit_rounded_rect(P, slot=slot)
+        assert abs(fit.length - 2 * A) < 0.05 and abs(fit.width - 2 * B) < 0.05

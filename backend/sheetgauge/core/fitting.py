@@ -11,7 +11,7 @@ Robust seeds (``lmeds_circle``): least median of squares [Rousseeuw1984] over ci
 through triples of points, vectorised over the triples, so a hole whose edge carries
 burrs, nicks or a dust speck starts its geometric fit from the circle most of its points
 agree on.  Rounded rectangles and slots (``fit_rounded_rect``): geometric least squares
-on the signed distance to a rounded box (``scipy.optimize.least_squares``), a slot being
+on the signed distance to a rounded box (MINPACK's Levenberg-Marquardt), a slot being
 the box whose corner radius is its half width.
 
 Standard errors come from the residuals: ``cov = s² (JᵀJ)⁻¹`` with
@@ -26,7 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares  # imported with the module: not in a timed first fit
+from scipy.optimize import leastsq  # imported with the module: not in a timed first fit
 
 __all__ = [
     "CircleFit",
@@ -485,12 +485,29 @@ def rounded_rect_distance(pts: np.ndarray, p: np.ndarray) -> np.ndarray:
     ``d = |max(q, 0)| + min(max(q_u, q_v), 0) - rc`` (the exact distance to a rounded
     box; with rc = B it is the distance to a stadium, i.e. a slot).
     """
-    cx, cy, th, A, B, rc = p
-    c, s = np.cos(th), np.sin(th)
-    dx, dy = pts[:, 0] - cx, pts[:, 1] - cy
-    u = np.abs(dx * c + dy * s) - (A - rc)
-    v = np.abs(-dx * s + dy * c) - (B - rc)
-    return np.hypot(np.maximum(u, 0.0), np.maximum(v, 0.0)) + np.minimum(np.maximum(u, v), 0.0) - rc
+    return _rr_distance(_RRTerms(pts, p))
+
+
+class _RRTerms:
+    """The box-frame quantities of :func:`rounded_rect_distance` at ``p`` that its
+    Jacobian :func:`_rr_jacobian` shares (computed once for both: MINPACK asks for the
+    Jacobian at the point whose residuals it has just taken)."""
+
+    __slots__ = ("p", "c", "s", "u0", "v0", "qu", "qv", "pu", "pv", "L")
+
+    def __init__(self, pts: np.ndarray, p: np.ndarray) -> None:
+        cx, cy, th, A, B, rc = p
+        c, s = np.cos(th), np.sin(th)
+        dx, dy = pts[:, 0] - cx, pts[:, 1] - cy
+        self.p, self.c, self.s = p, c, s
+        self.u0, self.v0 = dx * c + dy * s, -dx * s + dy * c
+        self.qu, self.qv = np.abs(self.u0) - (A - rc), np.abs(self.v0) - (B - rc)
+        self.pu, self.pv = np.maximum(self.qu, 0.0), np.maximum(self.qv, 0.0)
+        self.L = np.hypot(self.pu, self.pv)
+
+
+def _rr_distance(t: _RRTerms) -> np.ndarray:
+    return t.L + np.minimum(np.maximum(t.qu, t.qv), 0.0) - t.p[5]
 
 
 def _rr_params(x: np.ndarray, slot: bool) -> np.ndarray:
@@ -506,22 +523,19 @@ def _rr_jacobian(pts: np.ndarray, p: np.ndarray) -> np.ndarray:
     On a straight side the distance moves with the normal; on a corner arc with the
     direction from the arc's centre; the half extents move the side (or arc) outward
     only where the point projects beyond the straight part (``q > 0``)."""
-    cx, cy, th, A, B, rc = p
-    c, s = np.cos(th), np.sin(th)
-    dx, dy = pts[:, 0] - cx, pts[:, 1] - cy
-    u0, v0 = dx * c + dy * s, -dx * s + dy * c
-    su, sv = np.where(u0 >= 0, 1.0, -1.0), np.where(v0 >= 0, 1.0, -1.0)
-    qu, qv = np.abs(u0) - (A - rc), np.abs(v0) - (B - rc)
-    pu, pv = np.maximum(qu, 0.0), np.maximum(qv, 0.0)
-    L = np.hypot(pu, pv)
+    return _rr_jacobian_of(_RRTerms(pts, p))
+
+
+def _rr_jacobian_of(t: _RRTerms) -> np.ndarray:
+    c, s, u0, v0, qu, qv, pu, pv, L = t.c, t.s, t.u0, t.v0, t.qu, t.qv, t.pu, t.pv, t.L
     corner = L > 0
     Lc = np.where(corner, L, 1.0)
     # gradient of d with respect to (qu, qv)
     gu = np.where(corner, pu / Lc, (qu >= qv).astype(float))
     gv = np.where(corner, pv / Lc, (qv > qu).astype(float))
-    # q depends on (u0, v0) through |.|; (u0, v0) on (cx, cy, th)
-    du, dv = gu * su, gv * sv
-    J = np.empty((len(pts), 6))
+    # q depends on (u0, v0) through |.| (the sign of u0, v0); (u0, v0) on (cx, cy, th)
+    du, dv = np.where(u0 >= 0, gu, -gu), np.where(v0 >= 0, gv, -gv)
+    J = np.empty((len(u0), 6))
     J[:, 0] = -(du * c - dv * s)
     J[:, 1] = -(du * s + dv * c)
     J[:, 2] = du * v0 - dv * u0
@@ -543,7 +557,8 @@ def fit_rounded_rect(xy: np.ndarray, *, slot: bool, keep: np.ndarray | None = No
     half circles) on the points ``xy[keep]``.
 
     Minimises the sum of squared signed distances (:func:`rounded_rect_distance`) with
-    ``scipy.optimize.least_squares`` (MINPACK Levenberg-Marquardt, analytic Jacobian
+    MINPACK's Levenberg-Marquardt (``scipy.optimize.leastsq`` with ``least_squares``'
+    ``method='lm'`` settings; analytic Jacobian
     :func:`_rr_jacobian`; the corner radius is ``B (1 + sin phi) / 2``), from ``init``
     (cx, cy, angle, A, B, rc) or ``cv2.minAreaRect`` of the points.  Standard errors
     from the residuals, ``cov = s^2 (J^T J)^-1`` at the solution in
@@ -557,8 +572,9 @@ def fit_rounded_rect(xy: np.ndarray, *, slot: bool, keep: np.ndarray | None = No
     if len(pts) < npar + 2:
         raise FitError(f"need at least {npar + 2} points for a {'slot' if slot else 'rectangle'}, got {len(pts)}")
     p = _rr_solve(pts, _rr_start(pts, init), slot)
-    res = rounded_rect_distance(pts, p)
-    cov6 = _rr_covariance(pts, p, res, slot)
+    terms = _RRTerms(pts, p)
+    res = _rr_distance(terms)
+    cov6 = _rr_covariance(terms, res, slot)
     se = np.sqrt(np.abs(np.diag(cov6)))
     inliers = np.zeros(len(raw), bool)
     inliers[np.flatnonzero(sel)] = True
@@ -599,6 +615,35 @@ def _rr_start(pts: np.ndarray, init: np.ndarray | None) -> tuple[float, ...]:
     return start
 
 
+class _RRModel:
+    """The residuals and Jacobian of a rounded-rectangle fit in the unbounded parameters
+    of :func:`_rr_params`, sharing their box-frame terms at the last point asked for."""
+
+    def __init__(self, pts: np.ndarray, slot: bool) -> None:
+        self.pts, self.slot = pts, slot
+        self._key, self._terms = None, None
+
+    def _at(self, x: np.ndarray) -> _RRTerms:
+        key = x.tobytes()
+        if key != self._key:
+            self._key, self._terms = key, _RRTerms(self.pts, _rr_params(x, self.slot))
+        return self._terms
+
+    def fun(self, x: np.ndarray) -> np.ndarray:
+        return _rr_distance(self._at(x))
+
+    def jac(self, x: np.ndarray) -> np.ndarray:
+        J6 = _rr_jacobian_of(self._at(x))
+        J = np.empty((len(J6), 5 if self.slot else 6))
+        J[:, :4] = J6[:, :4]
+        if self.slot:
+            J[:, 4] = J6[:, 4] + J6[:, 5]
+        else:
+            J[:, 4] = J6[:, 4] + J6[:, 5] * 0.5 * (1.0 + np.sin(x[5]))
+            J[:, 5] = J6[:, 5] * 0.5 * x[4] * np.cos(x[5])
+        return J
+
+
 def _rr_solve(pts: np.ndarray, start: tuple[float, ...], slot: bool) -> np.ndarray:
     """Levenberg-Marquardt from ``start`` in the unbounded parameters of :func:`_rr_params`;
     returns ``(cx, cy, angle, A, B, rc)`` with ``A >= B``, the angle in [-pi/2, pi/2)
@@ -606,19 +651,17 @@ def _rr_solve(pts: np.ndarray, start: tuple[float, ...], slot: bool) -> np.ndarr
     cx, cy, th, A, B, rc = start
     phi = [] if slot else [np.arcsin(np.clip(2 * rc / B - 1, -_PHI_START_BOUND, _PHI_START_BOUND))]
     x0 = np.array([cx, cy, th, A, B] + phi)
-
-    def fun(x):
-        return rounded_rect_distance(pts, _rr_params(x, slot))
-
-    def jac(x):
-        J6 = _rr_jacobian(pts, _rr_params(x, slot))
-        if slot:
-            return np.column_stack([J6[:, :4], J6[:, 4] + J6[:, 5]])
-        dB = J6[:, 4] + J6[:, 5] * 0.5 * (1.0 + np.sin(x[5]))
-        return np.column_stack([J6[:, :4], dB, J6[:, 5] * 0.5 * x[4] * np.cos(x[5])])
-
-    sol = least_squares(fun, x0, jac=jac, method="lm")
-    cx, cy, th, A, B, rc = _rr_params(sol.x, slot)
+    model = _RRModel(pts, slot)
+    f0 = model.fun(x0)
+    if not np.all(np.isfinite(f0)):  # least_squares' own check
+        raise ValueError("Residuals are not finite in the initial point.")
+    # least_squares(model.fun, x0, jac=model.jac, method="lm").x: the same MINPACK lmder
+    # with least_squares' settings (tolerances 1e-8, at most 100 n evaluations, factor
+    # 100, scaled by the Jacobian), called through leastsq without least_squares'
+    # wrappers, which cost as much as the fit on a few hundred points
+    x = leastsq(model.fun, x0, Dfun=model.jac, full_output=True, col_deriv=False, ftol=1e-8, xtol=1e-8, gtol=1e-8,
+                maxfev=100 * x0.size, factor=100.0, diag=None)[0]
+    cx, cy, th, A, B, rc = _rr_params(x, slot)
     A, B = abs(A), abs(B)
     if B > A:  # keep A along the length
         th, A, B = th + np.pi / 2, B, A
@@ -626,11 +669,11 @@ def _rr_solve(pts: np.ndarray, start: tuple[float, ...], slot: bool) -> np.ndarr
     return np.array([cx, cy, th, A, B, min(abs(rc), B)])
 
 
-def _rr_covariance(pts: np.ndarray, p: np.ndarray, res: np.ndarray, slot: bool) -> np.ndarray:
+def _rr_covariance(terms: _RRTerms, res: np.ndarray, slot: bool) -> np.ndarray:
     """Covariance of ``(cx, cy, angle, length, width, rc)`` from the residuals,
     ``s² (JᵀJ)⁻¹`` (a slot's ``rc = width / 2`` follows the width)."""
     # half extents -> full extents
-    J = _rr_jacobian(pts, p) * np.array([1, 1, 1, 0.5, 0.5, 1])
+    J = _rr_jacobian_of(terms) * np.array([1, 1, 1, 0.5, 0.5, 1])
     if slot:
         J = np.column_stack([J[:, :4], J[:, 4] + 0.5 * J[:, 5]])  # rc = width / 2
     n, k = J.shape
