@@ -742,7 +742,7 @@ def _box_feature(Pv, Pv_px, vidx, f: RoundedRectFit, keep, res, hole: bool, kind
         res_px = fp.residuals(Pv_px)
     else:
         fp, res_px = f, res
-    kp = fp.residuals(Pv_px if mm else Pv)[keep]
+    kp = res_px[keep]  # the px fit's residuals (= fp.residuals(Pv) in pixel mode)
     runs = defect_runs(~keep, closed=True)
     defects = describe_defects(runs, Pv, res, hole=hole, center_px=fp.center,
                                xy_px=Pv_px if mm else None, res_px=res_px if mm else None, index_map=vidx)

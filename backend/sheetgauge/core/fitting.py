@@ -210,7 +210,8 @@ def _circle_normal(x, y, cx, cy, r):
     dx = x - cx
     dy = y - cy
     d = np.hypot(dx, dy)
-    d[d == 0] = 1e-12
+    if not d.all():  # a point on the centre
+        d[d == 0] = 1e-12
     ux = dx / d
     uy = dy / d
     res = d - r
@@ -285,10 +286,15 @@ def fit_circle(
     """
     raw = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
     finite = np.isfinite(raw).all(axis=1)
-    pts_all = raw[finite]
+    all_finite = bool(finite.all())
+    pts_all = raw if all_finite else raw[finite]
     if len(pts_all) < 3:
         raise FitError(f"need at least 3 finite points for a circle, got {len(pts_all)}")
-    keep = np.ones(len(pts_all), bool) if keep is None else np.asarray(keep, bool).reshape(-1)[finite]
+    if keep is None:
+        keep = np.ones(len(pts_all), bool)
+    else:
+        keep = np.asarray(keep, bool).reshape(-1)
+        keep = keep.copy() if all_finite else keep[finite]
     if keep.sum() < 3:
         raise FitError(f"need at least 3 kept points for a circle, got {int(keep.sum())}")
     c, r = (np.asarray(init[0], np.float64), float(init[1])) if init is not None else fit_circle_algebraic(pts_all[keep])
@@ -309,8 +315,11 @@ def fit_circle(
         cov = s2 * np.linalg.inv(JtJ)
     except np.linalg.LinAlgError:
         cov = np.full((3, 3), np.inf)
-    inliers = np.zeros(len(raw), bool)
-    inliers[np.flatnonzero(finite)[keep]] = True
+    if all_finite:
+        inliers = keep.copy()
+    else:
+        inliers = np.zeros(len(raw), bool)
+        inliers[np.flatnonzero(finite)[keep]] = True
     return CircleFit(
         center=c,
         radius=float(r),
@@ -345,12 +354,14 @@ def fit_line(xy: np.ndarray, *, reject_k: float = 3.5, max_rounds: int = 4) -> L
     """
     raw = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
     finite = np.isfinite(raw).all(axis=1)
-    pts_all = raw[finite]
+    all_finite = bool(finite.all())
+    pts_all = raw if all_finite else raw[finite]
     if len(pts_all) < 2:
         raise FitError(f"need at least 2 finite points for a line, got {len(pts_all)}")
     keep = np.ones(len(pts_all), bool)
+    line = None  # the line of the current inliers, when a round has fitted it
     for _ in range(max_rounds):
-        m, d, nrm, res, t = _tls_line(pts_all[keep])
+        line = m, d, nrm, res, t = _tls_line(pts_all[keep])
         all_res = (pts_all - m) @ nrm
         sig = _robust_sigma(res)
         thr = max(reject_k * sig, 1e-12)
@@ -358,7 +369,9 @@ def fit_line(xy: np.ndarray, *, reject_k: float = 3.5, max_rounds: int = 4) -> L
         if new_keep.sum() < 2 or np.array_equal(new_keep, keep):
             break
         keep = new_keep
-    m, d, nrm, res, t = _tls_line(pts_all[keep])
+        line = None
+    # the inliers unchanged: the last round's line is the final one (the same points)
+    m, d, nrm, res, t = _tls_line(pts_all[keep]) if line is None else line
     # orient the direction from the first to the last input point
     if (pts_all[keep][-1] - pts_all[keep][0]) @ d < 0:
         d = -d
@@ -369,8 +382,11 @@ def fit_line(xy: np.ndarray, *, reject_k: float = 3.5, max_rounds: int = 4) -> L
     dof = max(n - 2, 1)
     s = float(np.sqrt(res @ res / dof))
     tt = float(t @ t)
-    inliers = np.zeros(len(raw), bool)
-    inliers[np.flatnonzero(finite)[keep]] = True
+    if all_finite:
+        inliers = keep.copy()
+    else:
+        inliers = np.zeros(len(raw), bool)
+        inliers[np.flatnonzero(finite)[keep]] = True
     return LineFit(
         point=m,
         direction=d,
