@@ -409,7 +409,11 @@ def _form_basis(theta: np.ndarray, K: int) -> np.ndarray:
     """Fourier basis 1, cos k theta, sin k theta (k = 1..K) of a radial profile."""
     k = np.arange(1, K + 1)
     kt = theta[:, None] * k[None, :]
-    return np.column_stack([np.ones_like(theta), np.cos(kt), np.sin(kt)])
+    D = np.empty((len(theta), 2 * K + 1))
+    D[:, 0] = 1.0
+    D[:, 1 : K + 1] = np.cos(kt)  # taken whole (contiguous), then placed
+    D[:, K + 1 :] = np.sin(kt)
+    return D
 
 
 def _form_coef(D: np.ndarray, res: np.ndarray) -> np.ndarray:
@@ -418,7 +422,7 @@ def _form_coef(D: np.ndarray, res: np.ndarray) -> np.ndarray:
     # are einsum's own loops: a (360 x 31) product handed to a threaded BLAS stalls for
     # milliseconds on a busy machine, where the sums take a fraction of one
     A = np.einsum("ki,kj->ij", D, D)
-    A[np.diag_indices_from(A)] += 1e-6 * len(D)
+    A.reshape(-1)[:: len(A) + 1] += 1e-6 * len(D)  # the diagonal (A is contiguous: a view)
     return np.linalg.solve(A, np.einsum("ki,k->i", D, res))
 
 

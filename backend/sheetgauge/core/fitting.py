@@ -145,9 +145,11 @@ def median(x: np.ndarray) -> float:
     if n == 0:
         return float("nan")
     h = n // 2
+    p = x.copy()  # partitioned in place (np.partition's own copy, without its wrapper)
     if n % 2:
-        return float(np.partition(x, h)[h])
-    p = np.partition(x, (h - 1, h))
+        p.partition(h)
+        return float(p[h])
+    p.partition((h - 1, h))
     return float((p[h - 1] + p[h]) / 2.0)
 
 
