@@ -48,7 +48,7 @@ import scipy.spatial  # noqa: F401  (imported once here, not inside a timed stag
 from .camera import CameraModel, PlanePose, project_plane_points
 from .dimensions import Dimension, UncertaintyModel, auto_dimensions
 from .features import CircleFeature, ContourFeatures, RectFeature, SlotFeature, segment_contour
-from .fitting import FitError, fit_circle
+from .fitting import FitError, fit_circle, median
 from .records import resolve_thickness
 from .regions import ContourSet, GreyLevels, NoRegionError, PartRegion, RegionError, find_parts, grey_image, grey_levels
 from .thickness import to_plane, to_plane_fast, to_plane_near
@@ -646,6 +646,21 @@ def _fill_centres_px(geo: Geometry, items: list[tuple[dict, np.ndarray]]) -> Non
         d["center_px"] = _r6(p)
 
 
+def _median(x: np.ndarray) -> float:
+    """np.median of a 1-D float64 array (NaN for none; ``fitting.median``'s one partition
+    when NaN-free: np.median's machinery costs ~10x that on a hole's few hundred points)."""
+    if not len(x):
+        return float("nan")
+    return float(np.median(x)) if np.isnan(x).any() else median(x)
+
+
+def _unit_rows(v: np.ndarray) -> np.ndarray:
+    """``v`` divided in place by its rows' lengths (at least 1e-12): np.linalg.norm's
+    own sums (``sqrt(add.reduce(v * v))``), without its dispatch."""
+    v /= np.maximum(np.sqrt(np.add.reduce(v * v, axis=1, keepdims=True)), 1e-12)
+    return v
+
+
 def _height_sensitivity(xi, oki, seen, center, plane: PlanePose) -> tuple[np.ndarray, float]:
     """How a circle moves per mm of thickness error: a point taken on the upper face
     moves along its ray, ``-(X - N) / H`` (``N`` the nadir, ``H`` the camera height:
@@ -655,8 +670,7 @@ def _height_sensitivity(xi, oki, seen, center, plane: PlanePose) -> tuple[np.nda
     P = xi[oki]
     d = -(P - plane.nadir_plane_xy()) / plane.camera_height_mm
     d[seen[oki]] = 0.0
-    n = P - center
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    n = _unit_rows(P - center)
     s = np.einsum("ij,ij->i", d, n)
     return 2.0 * np.mean(s[:, None] * n, axis=0), float(np.mean(s))
 
@@ -665,12 +679,10 @@ def _wall_sensitivity(xi, oki, up_px, m, vis, delta, center, scale) -> tuple[np.
     """How a circle moves per unit error of the wall's share w: every visible point
     shifts by -Δ along its material normal (radially)."""
     P_up = up_px[oki]
-    n_img = P_up - P_up.mean(axis=0)
-    n_img /= np.maximum(np.linalg.norm(n_img, axis=1, keepdims=True), 1e-12)
+    n_img = _unit_rows(P_up - P_up.mean(axis=0))
     sgn = np.sign(np.einsum("ij,ij->i", m[oki], n_img))
     shift = -np.where(vis[oki], delta[oki], 0.0) * sgn * scale  # mm, along +n
-    n_pl = xi[oki] - center
-    n_pl /= np.maximum(np.linalg.norm(n_pl, axis=1, keepdims=True), 1e-12)
+    n_pl = _unit_rows(xi[oki] - center)
     return 2.0 * np.mean(shift[:, None] * n_pl, axis=0), float(np.mean(shift))
 
 
@@ -712,7 +724,7 @@ def part_features(region: PartRegion, cs: ContourSet, pts: EdgePoints, ue: Upper
         xi, oki = pp.xy[sel], pp.ok[sel]
         sig = ue.sigma[sel][oki]
         contours.append(MeasuredContour(local, kind, ue.upper_px[sel], ue.lower_px[sel], xi, oki, ue.visible[sel],
-                                        float(np.median(sig)) if len(sig) else float("nan"), bool(pts.border[sel].any())))
+                                        _median(sig), bool(pts.border[sel].any())))
         if kind == "outer":
             outer_xy = xi[oki]
         if oki.sum() < MIN_FIT_POINTS:
