@@ -635,11 +635,14 @@ def _rr_start(pts: np.ndarray, init: np.ndarray | None) -> tuple[float, ...]:
 
 class _RRModel:
     """The residuals and Jacobian of a rounded-rectangle fit in the unbounded parameters
-    of :func:`_rr_params`, sharing their box-frame terms at the last point asked for."""
+    of :func:`_rr_params`, sharing their box-frame terms at the last point asked for
+    (and the Jacobian at the start, which leastsq's shape check and MINPACK's first
+    step both ask for)."""
 
     def __init__(self, pts: np.ndarray, slot: bool) -> None:
         self.pts, self.slot = pts, slot
         self._key, self._terms = None, None
+        self._jkey, self._J = None, None
 
     def _at(self, x: np.ndarray) -> _RRTerms:
         key = x.tobytes()
@@ -651,6 +654,13 @@ class _RRModel:
         return _rr_distance(self._at(x))
 
     def jac(self, x: np.ndarray) -> np.ndarray:
+        key = x.tobytes()
+        if key == self._jkey:
+            return self._J.copy()
+        self._jkey, self._J = key, self._jac(x)
+        return self._J.copy()
+
+    def _jac(self, x: np.ndarray) -> np.ndarray:
         J6 = _rr_jacobian_of(self._at(x))
         J = np.empty((len(J6), 5 if self.slot else 6))
         J[:, :4] = J6[:, :4]
