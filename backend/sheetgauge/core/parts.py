@@ -1106,14 +1106,25 @@ def _align_profile(P: np.ndarray, Q: np.ndarray, holes=None, gate: float = 2.0, 
     return best[0], best[1]
 
 
+def _end_samples(e, step: float) -> np.ndarray:
+    """The first two and last two points of ``e.sample(step)`` (a line's four from the
+    same formula at the same parameters, not its thousands: 0.05 mm over a 100 mm side)."""
+    if isinstance(e, NominalLine):
+        L = float(np.hypot(*(e.end - e.start)))
+        n = max(2, int(math.ceil(L / step)) + 1)
+        t = np.linspace(0, 1, n)[[0, 1, n - 2, n - 1]][:, None]
+        return e.start + t * (e.end - e.start)
+    p = e.sample(step)
+    return p[[0, 1, -2, -1]]
+
+
 def _sharp_corners(entities, min_turn_deg: float = 10.0) -> np.ndarray:
     """Junctions of the loop where the tangent turns by more than ``min_turn_deg``."""
     out = []
     n = len(entities)
+    ends = [_end_samples(e, 0.05) for e in entities]
     for i in range(n):
-        a, b = entities[i], entities[(i + 1) % n]
-        pa = a.sample(0.05)
-        pb = b.sample(0.05)
+        pa, pb = ends[i], ends[(i + 1) % n]
         ta = pa[-1] - pa[-2]
         tb = pb[1] - pb[0]
         c = float(ta @ tb / max(np.linalg.norm(ta) * np.linalg.norm(tb), 1e-12))
@@ -1420,10 +1431,12 @@ def _match_lines(part: PartProgram, lines, A, t, gate_mm: float) -> dict[str, in
     return line_match
 
 
-def _profile_deviation(part: PartProgram, outer_xy, Q, A, t, model: UncertaintyModel, corner_gap_mm: float) -> dict:
+def _profile_deviation(part: PartProgram, outer_xy, Q, A, t, model: UncertaintyModel, corner_gap_mm: float,
+                       tree=None) -> dict:
     """The outer upper edge's normal deviation from the nominal outline (> 0: material
     outside), points within ``corner_gap_mm`` of a sharp nominal corner left out (a
-    blurred corner is rounded off by about the blur)."""
+    blurred corner is rounded off by about the blur).  ``tree``: a k-d tree of ``Q``
+    (the alignment's)."""
     from scipy.spatial import cKDTree
 
     from .form_checks import scaled_about_centroid
@@ -1436,7 +1449,7 @@ def _profile_deviation(part: PartProgram, outer_xy, Q, A, t, model: UncertaintyM
     if _loop_area(list(part.outer)) < 0:
         tang = -tang
     nrm = np.column_stack([tang[:, 1], -tang[:, 0]])
-    _, j = cKDTree(Q).query(X)
+    _, j = (cKDTree(Q) if tree is None else tree).query(X)
     dev = np.einsum("ij,ij->i", X - Q[j], nrm[j])
     corners = _sharp_corners(part.outer)
     keep = np.ones(len(X), bool)
@@ -1525,7 +1538,7 @@ def evaluate_part(
             )
     profile = None
     if outer_xy is not None and len(outer_xy) and len(inp.Q) and method != "none":
-        profile = _profile_deviation(part, outer_xy, inp.Q, A, t, model, corner_gap_mm)
+        profile = _profile_deviation(part, outer_xy, inp.Q, A, t, model, corner_gap_mm, tree=inp.qtree)
         if part.profile_tolerance_mm is not None:
             dims.append(Dimension("outer_profile", profile["max_abs_mm"], "profile", (), 0.0, None,
                                   float(part.profile_tolerance_mm), uncertainty=profile["u_mm"],
