@@ -181,7 +181,7 @@ def _split(sub: np.ndarray) -> tuple[float, float, float, float]:
     if sub.dtype == np.uint8:
         # 8 bit: through a look-up table and histogram medians (np.median's convention)
         lut = np.clip((np.arange(256) - lo) * (255.0 / (hi - lo)), 0, 255).astype(np.uint8)
-        t8, _ = cv2.threshold(lut[sub], 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+        t8, _ = cv2.threshold(cv2.LUT(sub, lut), 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)  # = lut[sub]
         t = lo + t8 * (hi - lo) / 255.0
         hist = np.bincount(sub.ravel(), minlength=256).astype(np.int64)
         vals = np.arange(256, dtype=np.float64)
@@ -231,16 +231,17 @@ def grey_levels(g: np.ndarray, polarity: str = "auto", level: float | None = Non
     if polarity not in ("auto",) + POLARITIES:
         raise RegionError(f"polarity must be 'auto' or one of {POLARITIES}, got {polarity!r}")
     full = _full_scale(g)
-    sub = g[::4, ::4] if g.size > LEVEL_SUBSAMPLE_PX else g
-    t, _, _, _ = _split(sub)
-    seen = detect_polarity(g, t) if polarity == "auto" else polarity
+    sub = np.ascontiguousarray(g[::4, ::4]) if g.size > LEVEL_SUBSAMPLE_PX else g
+    split = _split(sub)
+    seen = detect_polarity(g, split[0]) if polarity == "auto" else polarity
     inverted = seen == "bright_on_dark"
     if inverted:
         g = _invert(g)
-        sub = g[::4, ::4] if g.size > LEVEL_SUBSAMPLE_PX else g
+        sub = np.ascontiguousarray(g[::4, ::4]) if g.size > LEVEL_SUBSAMPLE_PX else g
         if level is not None:
             level = full - float(level)  # the threshold in the inverted greys
-    _, dark, bright, noise = _split(sub)
+        split = _split(sub)
+    _, dark, bright, noise = split  # (not inverted: the same subsample, split once)
     # (16-bit containers often hold 10-12-bit data: judge the contrast against the
     # background's own level, not the container's full scale)
     if bright - dark < max(MIN_CONTRAST_SHARE * abs(bright), MIN_CONTRAST_NOISE * noise, 1e-3 * full):
@@ -257,7 +258,7 @@ def _dark_share(g: np.ndarray, contour: np.ndarray, levels: GreyLevels) -> float
     roi = g[y : y + h, x : x + w]
     mask = np.zeros((h, w), np.uint8)
     cv2.drawContours(mask, [contour - np.array([x, y], dtype=contour.dtype)], -1, 1, thickness=cv2.FILLED)
-    inside = roi[mask.astype(bool)]
+    inside = roi[mask.view(bool)]  # (0 and 1: valid booleans, no copy)
     if inside.size == 0:
         return 1.0
     if inside.size > 20_000:
