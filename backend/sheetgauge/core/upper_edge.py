@@ -46,6 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .camera import CameraModel, PlanePose, backproject_to_plane, project_plane_points
+from .fitting import median
 
 __all__ = [
     "ProfileFit",
@@ -113,6 +114,21 @@ def _smooth_closed(P: np.ndarray, sigma_pts: float) -> np.ndarray:
     return np.fft.irfft(np.fft.rfft(P, axis=0) * g[:, None], n=n, axis=0)
 
 
+def _roll_rows(a: np.ndarray, shift: int) -> np.ndarray:
+    """``np.roll(a, shift, axis=0)`` (the same rows, copied), without its generic
+    machinery (which costs more than the copy on a hole's hundred points)."""
+    n = len(a)
+    s = shift % n if n else 0
+    if not s:
+        return a.copy()
+    return np.concatenate([a[-s:], a[:-s]])
+
+
+def _row_norms(d: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(d, axis=1)``: its own sums, ``sqrt(add.reduce(d * d))``."""
+    return np.sqrt(np.add.reduce(d * d, axis=1))
+
+
 def contour_frame(
     points: np.ndarray, image: np.ndarray | None = None, *, smooth: float = 2.0, k: int = 2, curv_smooth: float = 5.0
 ):
@@ -124,21 +140,21 @@ def contour_frame(
     """
     P = np.asarray(points, dtype=np.float64)
     S = _smooth_closed(P, smooth)
-    d = np.roll(S, -k, axis=0) - np.roll(S, k, axis=0)
-    t = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+    d = _roll_rows(S, -k) - _roll_rows(S, k)
+    t = d / np.maximum(_row_norms(d)[:, None], 1e-12)
     m = np.column_stack([-t[:, 1], t[:, 0]])
     if image is not None and len(P):
         a = _sample_nearest(image, P + 1.5 * m)
         b = _sample_nearest(image, P - 1.5 * m)
         ok = np.isfinite(a) & np.isfinite(b)
-        if ok.any() and np.median(a[ok] - b[ok]) > 0:  # +m is brighter: flip
+        if ok.any() and median(a[ok] - b[ok]) > 0:  # +m is brighter: flip
             m = -m
             t = -t
     # curvature vector from a wider stencil
     kk = max(3 * k, 4)
     S2 = _smooth_closed(P, curv_smooth)
-    fwd, bwd = np.roll(S2, -kk, axis=0), np.roll(S2, kk, axis=0)
-    ds = 0.5 * (np.linalg.norm(fwd - S2, axis=1) + np.linalg.norm(S2 - bwd, axis=1))
+    fwd, bwd = _roll_rows(S2, -kk), _roll_rows(S2, kk)
+    ds = 0.5 * (_row_norms(fwd - S2) + _row_norms(S2 - bwd))
     curv = (fwd - 2 * S2 + bwd) / np.maximum(ds, 1e-9)[:, None] ** 2
     kappa_m = np.einsum("ij,ij->i", curv, m)
     return t, m, kappa_m
