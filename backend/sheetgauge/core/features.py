@@ -514,22 +514,28 @@ def _whole_circle(Pv: np.ndarray, ctol: float, floor: float, max_radius: float) 
         keep, c, r, res, form, dev = _robust_rounds(Pv, c, r, s0, band, window, floor, max_radius)
         if keep is None:
             return None
-    if (~keep).mean() > MAX_DEFECT_SHARE:
-        return None
     theta = np.arctan2(Pv[:, 1] - c[1], Pv[:, 0] - c[0])
-    if _max_gap_deg(theta[keep]) >= MAX_GAP_DEG:
-        return None
-    if np.ptp(form[keep]) > max(2.0 * ctol, FORM_REL * r):
-        return None
-    if np.sqrt(np.mean(dev[keep] ** 2)) > ctol:
-        return None
+    if clean:
+        # every point kept and the form one value: no defects, a form of 0 peak to
+        # valley (the share and form tests pass; theta and dev are their own inliers)
+        if _max_gap_deg(theta) >= MAX_GAP_DEG or np.sqrt(np.mean(dev**2)) > ctol:
+            return None
+    else:
+        if (~keep).mean() > MAX_DEFECT_SHARE:
+            return None
+        if _max_gap_deg(theta[keep]) >= MAX_GAP_DEG:
+            return None
+        if np.ptp(form[keep]) > max(2.0 * ctol, FORM_REL * r):
+            return None
+        if np.sqrt(np.mean(dev[keep] ** 2)) > ctol:
+            return None
     try:
         f = fit_circle(Pv, init=(c, r), keep=keep, max_rounds=0)  # with its covariance
     except FitError:
         return None
     res = f.residuals(Pv)
     K = int(min(FORM_UPR, keep.sum() // FORM_POINTS_PER_UPR))
-    sub = np.flatnonzero(keep)[:: max(1, int(keep.sum()) // FORM_SAMPLE)]
+    sub = (np.arange(n) if clean else np.flatnonzero(keep))[:: max(1, int(keep.sum()) // FORM_SAMPLE)]
     coef = _form_coef(_form_basis(theta[sub], K), res[sub])
     return _WholeCircle(f, keep, res, coef, K)
 

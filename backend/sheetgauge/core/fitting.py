@@ -322,13 +322,14 @@ def fit_circle(
     else:
         inliers = np.zeros(len(raw), bool)
         inliers[np.flatnonzero(finite)[keep]] = True
+    dg = cov.diagonal()
     return CircleFit(
         center=c,
         radius=float(r),
-        rms=float(np.sqrt(np.mean(res**2))),
+        rms=float(np.sqrt(np.add.reduce(res**2) / len(res))),  # np.mean's own sum and division
         roundness=float(res.max() - res.min()),
-        center_se=np.sqrt(np.abs(np.diag(cov)[:2])),
-        radius_se=float(np.sqrt(abs(cov[2, 2]))),
+        center_se=np.sqrt(np.abs(dg[:2])),
+        radius_se=float(np.sqrt(abs(dg[2]))),
         n_points=n,
         inliers=inliers,
         cov=cov,
