@@ -48,7 +48,7 @@ import scipy.spatial  # noqa: F401  (imported once here, not inside a timed stag
 from .camera import CameraModel, PlanePose, project_plane_points
 from .dimensions import Dimension, UncertaintyModel, auto_dimensions
 from .features import CircleFeature, ContourFeatures, RectFeature, SlotFeature, segment_contour
-from .fitting import FitError, fit_circle, median
+from .fitting import FitError, fit_circle
 from .records import resolve_thickness
 from .regions import ContourSet, GreyLevels, NoRegionError, PartRegion, RegionError, find_parts, grey_image, grey_levels
 from .thickness import to_plane, to_plane_fast, to_plane_near
@@ -64,6 +64,7 @@ from .upper_edge import (
     predict_wall_offset,
     wall_offsets_from_contour,
 )
+from .fitting import median  # np.median's value by one partition (a contour's blur)
 
 __all__ = [
     "MeasureOptions",
