@@ -127,7 +127,8 @@ def test_rounded_rect_solver_is_least_squares_lm_to_the_bit():
         x0 = np.array([cx, cy, th0, A0, B0] + phi)
         m = _RRModel(P, slot)
         path_ref, path = [], []
-        ref = least_squares(lambda x: path_ref.append(x.copy()) or m.fun(x), x0, jac=m.jac, method="lm").x
+        ref = least_squares(lambda x: path_ref.append(x.copy()) or m.fun(x), x0, jac=lambda x: m.jac_rows(x).T,
+                            method="lm").x
 
         class Recording(_RRModel):
             def fun(self, x):

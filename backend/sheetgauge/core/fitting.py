@@ -548,6 +548,12 @@ def _rr_jacobian(pts: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 
 def _rr_jacobian_of(t: _RRTerms) -> np.ndarray:
+    """The (n, 6) Jacobian of :func:`_rr_jacobian` (C order)."""
+    return np.ascontiguousarray(_rr_jacobian_rows(t).T)
+
+
+def _rr_jacobian_rows(t: _RRTerms) -> np.ndarray:
+    """The Jacobian transposed, (6, n): one contiguous row per parameter."""
     c, s, u0, v0, qu, qv, pu, pv, L = t.c, t.s, t.u0, t.v0, t.qu, t.qv, t.pu, t.pv, t.L
     corner = L > 0
     Lc = np.where(corner, L, 1.0)
@@ -556,13 +562,13 @@ def _rr_jacobian_of(t: _RRTerms) -> np.ndarray:
     gv = np.where(corner, pv / Lc, (qv > qu).astype(float))
     # q depends on (u0, v0) through |.| (the sign of u0, v0); (u0, v0) on (cx, cy, th)
     du, dv = np.where(u0 >= 0, gu, -gu), np.where(v0 >= 0, gv, -gv)
-    J = np.empty((len(u0), 6))
-    J[:, 0] = -(du * c - dv * s)
-    J[:, 1] = -(du * s + dv * c)
-    J[:, 2] = du * v0 - dv * u0
-    J[:, 3] = -gu
-    J[:, 4] = -gv
-    J[:, 5] = gu + gv - 1.0
+    J = np.empty((6, len(u0)))
+    J[0] = -(du * c - dv * s)
+    J[1] = -(du * s + dv * c)
+    J[2] = du * v0 - dv * u0
+    J[3] = -gu
+    J[4] = -gv
+    J[5] = gu + gv - 1.0
     return J
 
 
@@ -640,7 +646,8 @@ class _RRModel:
     """The residuals and Jacobian of a rounded-rectangle fit in the unbounded parameters
     of :func:`_rr_params`, sharing their box-frame terms at the last point asked for
     (and the Jacobian at the start, which leastsq's shape check and MINPACK's first
-    step both ask for)."""
+    step both ask for).  ``jac_rows`` is the Jacobian transposed, (parameters, points):
+    MINPACK's own column-major layout (``col_deriv``), built row by row."""
 
     def __init__(self, pts: np.ndarray, slot: bool) -> None:
         self.pts, self.slot = pts, slot
@@ -656,22 +663,22 @@ class _RRModel:
     def fun(self, x: np.ndarray) -> np.ndarray:
         return _rr_distance(self._at(x))
 
-    def jac(self, x: np.ndarray) -> np.ndarray:
+    def jac_rows(self, x: np.ndarray) -> np.ndarray:
         key = x.tobytes()
         if key == self._jkey:
             return self._J.copy()
-        self._jkey, self._J = key, self._jac(x)
+        self._jkey, self._J = key, self._jac_rows(x)
         return self._J.copy()
 
-    def _jac(self, x: np.ndarray) -> np.ndarray:
-        J6 = _rr_jacobian_of(self._at(x))
-        J = np.empty((len(J6), 5 if self.slot else 6))
-        J[:, :4] = J6[:, :4]
+    def _jac_rows(self, x: np.ndarray) -> np.ndarray:
+        J6 = _rr_jacobian_rows(self._at(x))
+        J = np.empty((5 if self.slot else 6, J6.shape[1]))
+        J[:4] = J6[:4]
         if self.slot:
-            J[:, 4] = J6[:, 4] + J6[:, 5]
+            J[4] = J6[4] + J6[5]
         else:
-            J[:, 4] = J6[:, 4] + J6[:, 5] * 0.5 * (1.0 + np.sin(x[5]))
-            J[:, 5] = J6[:, 5] * 0.5 * x[4] * np.cos(x[5])
+            J[4] = J6[4] + J6[5] * 0.5 * (1.0 + np.sin(x[5]))
+            J[5] = J6[5] * 0.5 * x[4] * np.cos(x[5])
         return J
 
 
@@ -690,7 +697,7 @@ def _rr_solve(pts: np.ndarray, start: tuple[float, ...], slot: bool) -> np.ndarr
     # with least_squares' settings (tolerances 1e-8, at most 100 n evaluations, factor
     # 100, scaled by the Jacobian), called through leastsq without least_squares'
     # wrappers, which cost as much as the fit on a few hundred points
-    x = leastsq(model.fun, x0, Dfun=model.jac, full_output=True, col_deriv=False, ftol=1e-8, xtol=1e-8, gtol=1e-8,
+    x = leastsq(model.fun, x0, Dfun=model.jac_rows, full_output=True, col_deriv=True, ftol=1e-8, xtol=1e-8, gtol=1e-8,
                 maxfev=100 * x0.size, factor=100.0, diag=None)[0]
     cx, cy, th, A, B, rc = _rr_params(x, slot)
     A, B = abs(A), abs(B)
