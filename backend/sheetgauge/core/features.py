@@ -409,7 +409,11 @@ def _form_basis(theta: np.ndarray, K: int) -> np.ndarray:
     """Fourier basis 1, cos k theta, sin k theta (k = 1..K) of a radial profile."""
     k = np.arange(1, K + 1)
     kt = theta[:, None] * k[None, :]
-    return np.column_stack([np.ones_like(theta), np.cos(kt), np.sin(kt)])
+    D = np.empty((len(theta), 2 * K + 1))
+    D[:, 0] = 1.0
+    D[:, 1 : K + 1] = np.cos(kt)  # taken whole (contiguous), then placed
+    D[:, K + 1 :] = np.sin(kt)
+    return D
 
 
 def _form_coef(D: np.ndarray, res: np.ndarray) -> np.ndarray:
@@ -418,7 +422,7 @@ def _form_coef(D: np.ndarray, res: np.ndarray) -> np.ndarray:
     # are einsum's own loops: a (360 x 31) product handed to a threaded BLAS stalls for
     # milliseconds on a busy machine, where the sums take a fraction of one
     A = np.einsum("ki,kj->ij", D, D)
-    A[np.diag_indices_from(A)] += 1e-6 * len(D)
+    A.reshape(-1)[:: len(A) + 1] += 1e-6 * len(D)  # the diagonal (A is contiguous: a view)
     return np.linalg.solve(A, np.einsum("ki,k->i", D, res))
 
 
@@ -510,22 +514,28 @@ def _whole_circle(Pv: np.ndarray, ctol: float, floor: float, max_radius: float) 
         keep, c, r, res, form, dev = _robust_rounds(Pv, c, r, s0, band, window, floor, max_radius)
         if keep is None:
             return None
-    if (~keep).mean() > MAX_DEFECT_SHARE:
-        return None
     theta = np.arctan2(Pv[:, 1] - c[1], Pv[:, 0] - c[0])
-    if _max_gap_deg(theta[keep]) >= MAX_GAP_DEG:
-        return None
-    if np.ptp(form[keep]) > max(2.0 * ctol, FORM_REL * r):
-        return None
-    if np.sqrt(np.mean(dev[keep] ** 2)) > ctol:
-        return None
+    if clean:
+        # every point kept and the form one value: no defects, a form of 0 peak to
+        # valley (the share and form tests pass; theta and dev are their own inliers)
+        if _max_gap_deg(theta) >= MAX_GAP_DEG or np.sqrt(np.mean(dev**2)) > ctol:
+            return None
+    else:
+        if (~keep).mean() > MAX_DEFECT_SHARE:
+            return None
+        if _max_gap_deg(theta[keep]) >= MAX_GAP_DEG:
+            return None
+        if np.ptp(form[keep]) > max(2.0 * ctol, FORM_REL * r):
+            return None
+        if np.sqrt(np.mean(dev[keep] ** 2)) > ctol:
+            return None
     try:
         f = fit_circle(Pv, init=(c, r), keep=keep, max_rounds=0)  # with its covariance
     except FitError:
         return None
     res = f.residuals(Pv)
     K = int(min(FORM_UPR, keep.sum() // FORM_POINTS_PER_UPR))
-    sub = np.flatnonzero(keep)[:: max(1, int(keep.sum()) // FORM_SAMPLE)]
+    sub = (np.arange(n) if clean else np.flatnonzero(keep))[:: max(1, int(keep.sum()) // FORM_SAMPLE)]
     coef = _form_coef(_form_basis(theta[sub], K), res[sub])
     return _WholeCircle(f, keep, res, coef, K)
 
@@ -742,7 +752,7 @@ def _box_feature(Pv, Pv_px, vidx, f: RoundedRectFit, keep, res, hole: bool, kind
         res_px = fp.residuals(Pv_px)
     else:
         fp, res_px = f, res
-    kp = fp.residuals(Pv_px if mm else Pv)[keep]
+    kp = res_px[keep]  # the px fit's residuals (= fp.residuals(Pv) in pixel mode)
     runs = defect_runs(~keep, closed=True)
     defects = describe_defects(runs, Pv, res, hole=hole, center_px=fp.center,
                                xy_px=Pv_px if mm else None, res_px=res_px if mm else None, index_map=vidx)

@@ -11,7 +11,7 @@ Robust seeds (``lmeds_circle``): least median of squares [Rousseeuw1984] over ci
 through triples of points, vectorised over the triples, so a hole whose edge carries
 burrs, nicks or a dust speck starts its geometric fit from the circle most of its points
 agree on.  Rounded rectangles and slots (``fit_rounded_rect``): geometric least squares
-on the signed distance to a rounded box (``scipy.optimize.least_squares``), a slot being
+on the signed distance to a rounded box (MINPACK's Levenberg-Marquardt), a slot being
 the box whose corner radius is its half width.
 
 Standard errors come from the residuals: ``cov = s² (JᵀJ)⁻¹`` with
@@ -26,7 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares  # imported with the module: not in a timed first fit
+from scipy.optimize import leastsq  # imported with the module: not in a timed first fit
 
 __all__ = [
     "CircleFit",
@@ -145,9 +145,11 @@ def median(x: np.ndarray) -> float:
     if n == 0:
         return float("nan")
     h = n // 2
+    p = x.copy()  # partitioned in place (np.partition's own copy, without its wrapper)
     if n % 2:
-        return float(np.partition(x, h)[h])
-    p = np.partition(x, (h - 1, h))
+        p.partition(h)
+        return float(p[h])
+    p.partition((h - 1, h))
     return float((p[h - 1] + p[h]) / 2.0)
 
 
@@ -179,11 +181,12 @@ def fit_circle_algebraic(xy: np.ndarray) -> tuple[np.ndarray, float]:
     ``F = -mean(x² + y²)``; they are solved from sums (no BLAS call: a threaded BLAS
     stalls on a busy machine far longer than these sums take)."""
     pts = _points(xy, 3)
-    m = pts.mean(axis=0)
+    n = len(pts)
+    m = np.add.reduce(pts, axis=0) / n  # = pts.mean(axis=0): its own sum and division
     qx = pts[:, 0] - m[0]
     qy = pts[:, 1] - m[1]
     z = qx * qx + qy * qy
-    s = float(np.sqrt(z.mean())) or 1.0
+    s = float(np.sqrt(np.add.reduce(z) / n)) or 1.0
     qx, qy, z = qx / s, qy / s, z / (s * s)
     sxx, sxy, syy = float(qx @ qx), float(qx @ qy), float(qy @ qy)
     # the scatter's eigenvalues: the smaller one ~0 means collinear points
@@ -195,7 +198,7 @@ def fit_circle_algebraic(xy: np.ndarray) -> tuple[np.ndarray, float]:
     bx, by = -float(qx @ z), -float(qy @ z)
     D = (syy * bx - sxy * by) / det
     E = (sxx * by - sxy * bx) / det
-    F = -float(z.mean())
+    F = -float(np.add.reduce(z) / n)
     c = np.array([-0.5 * D, -0.5 * E])
     r2 = float(c @ c) - F
     if not np.isfinite(r2) or r2 <= 0:
@@ -210,12 +213,14 @@ def _circle_normal(x, y, cx, cy, r):
     dx = x - cx
     dy = y - cy
     d = np.hypot(dx, dy)
-    d[d == 0] = 1e-12
+    if np.count_nonzero(d) < len(d):  # a point on the centre
+        d[d == 0] = 1e-12
     ux = dx / d
     uy = dy / d
     res = d - r
-    A = (float(ux @ ux), float(ux @ uy), float(ux.sum()), float(uy @ uy), float(uy.sum()), float(len(d)))
-    b = (float(ux @ res), float(uy @ res), float(res.sum()))
+    # (np.add.reduce: ndarray.sum's own reduction, without its Python wrapper)
+    A = (float(ux @ ux), float(ux @ uy), float(np.add.reduce(ux)), float(uy @ uy), float(np.add.reduce(uy)), float(len(d)))
+    b = (float(ux @ res), float(uy @ res), float(np.add.reduce(res)))
     return res, ux, uy, A, b
 
 
@@ -285,10 +290,15 @@ def fit_circle(
     """
     raw = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
     finite = np.isfinite(raw).all(axis=1)
-    pts_all = raw[finite]
+    all_finite = bool(finite.all())
+    pts_all = raw if all_finite else raw[finite]
     if len(pts_all) < 3:
         raise FitError(f"need at least 3 finite points for a circle, got {len(pts_all)}")
-    keep = np.ones(len(pts_all), bool) if keep is None else np.asarray(keep, bool).reshape(-1)[finite]
+    if keep is None:
+        keep = np.ones(len(pts_all), bool)
+    else:
+        keep = np.asarray(keep, bool).reshape(-1)
+        keep = keep.copy() if all_finite else keep[finite]
     if keep.sum() < 3:
         raise FitError(f"need at least 3 kept points for a circle, got {int(keep.sum())}")
     c, r = (np.asarray(init[0], np.float64), float(init[1])) if init is not None else fit_circle_algebraic(pts_all[keep])
@@ -309,15 +319,19 @@ def fit_circle(
         cov = s2 * np.linalg.inv(JtJ)
     except np.linalg.LinAlgError:
         cov = np.full((3, 3), np.inf)
-    inliers = np.zeros(len(raw), bool)
-    inliers[np.flatnonzero(finite)[keep]] = True
+    if all_finite:
+        inliers = keep.copy()
+    else:
+        inliers = np.zeros(len(raw), bool)
+        inliers[np.flatnonzero(finite)[keep]] = True
+    dg = cov.diagonal()
     return CircleFit(
         center=c,
         radius=float(r),
-        rms=float(np.sqrt(np.mean(res**2))),
+        rms=float(np.sqrt(np.add.reduce(res**2) / len(res))),  # np.mean's own sum and division
         roundness=float(res.max() - res.min()),
-        center_se=np.sqrt(np.abs(np.diag(cov)[:2])),
-        radius_se=float(np.sqrt(abs(cov[2, 2]))),
+        center_se=np.sqrt(np.abs(dg[:2])),
+        radius_se=float(np.sqrt(abs(dg[2]))),
         n_points=n,
         inliers=inliers,
         cov=cov,
@@ -345,12 +359,14 @@ def fit_line(xy: np.ndarray, *, reject_k: float = 3.5, max_rounds: int = 4) -> L
     """
     raw = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
     finite = np.isfinite(raw).all(axis=1)
-    pts_all = raw[finite]
+    all_finite = bool(finite.all())
+    pts_all = raw if all_finite else raw[finite]
     if len(pts_all) < 2:
         raise FitError(f"need at least 2 finite points for a line, got {len(pts_all)}")
     keep = np.ones(len(pts_all), bool)
+    line = None  # the line of the current inliers, when a round has fitted it
     for _ in range(max_rounds):
-        m, d, nrm, res, t = _tls_line(pts_all[keep])
+        line = m, d, nrm, res, t = _tls_line(pts_all[keep])
         all_res = (pts_all - m) @ nrm
         sig = _robust_sigma(res)
         thr = max(reject_k * sig, 1e-12)
@@ -358,7 +374,9 @@ def fit_line(xy: np.ndarray, *, reject_k: float = 3.5, max_rounds: int = 4) -> L
         if new_keep.sum() < 2 or np.array_equal(new_keep, keep):
             break
         keep = new_keep
-    m, d, nrm, res, t = _tls_line(pts_all[keep])
+        line = None
+    # the inliers unchanged: the last round's line is the final one (the same points)
+    m, d, nrm, res, t = _tls_line(pts_all[keep]) if line is None else line
     # orient the direction from the first to the last input point
     if (pts_all[keep][-1] - pts_all[keep][0]) @ d < 0:
         d = -d
@@ -369,8 +387,11 @@ def fit_line(xy: np.ndarray, *, reject_k: float = 3.5, max_rounds: int = 4) -> L
     dof = max(n - 2, 1)
     s = float(np.sqrt(res @ res / dof))
     tt = float(t @ t)
-    inliers = np.zeros(len(raw), bool)
-    inliers[np.flatnonzero(finite)[keep]] = True
+    if all_finite:
+        inliers = keep.copy()
+    else:
+        inliers = np.zeros(len(raw), bool)
+        inliers[np.flatnonzero(finite)[keep]] = True
     return LineFit(
         point=m,
         direction=d,
@@ -485,12 +506,29 @@ def rounded_rect_distance(pts: np.ndarray, p: np.ndarray) -> np.ndarray:
     ``d = |max(q, 0)| + min(max(q_u, q_v), 0) - rc`` (the exact distance to a rounded
     box; with rc = B it is the distance to a stadium, i.e. a slot).
     """
-    cx, cy, th, A, B, rc = p
-    c, s = np.cos(th), np.sin(th)
-    dx, dy = pts[:, 0] - cx, pts[:, 1] - cy
-    u = np.abs(dx * c + dy * s) - (A - rc)
-    v = np.abs(-dx * s + dy * c) - (B - rc)
-    return np.hypot(np.maximum(u, 0.0), np.maximum(v, 0.0)) + np.minimum(np.maximum(u, v), 0.0) - rc
+    return _rr_distance(_RRTerms(pts, p))
+
+
+class _RRTerms:
+    """The box-frame quantities of :func:`rounded_rect_distance` at ``p`` that its
+    Jacobian :func:`_rr_jacobian` shares (computed once for both: MINPACK asks for the
+    Jacobian at the point whose residuals it has just taken)."""
+
+    __slots__ = ("p", "c", "s", "u0", "v0", "qu", "qv", "pu", "pv", "L")
+
+    def __init__(self, pts: np.ndarray, p: np.ndarray) -> None:
+        cx, cy, th, A, B, rc = p
+        c, s = np.cos(th), np.sin(th)
+        dx, dy = pts[:, 0] - cx, pts[:, 1] - cy
+        self.p, self.c, self.s = p, c, s
+        self.u0, self.v0 = dx * c + dy * s, -dx * s + dy * c
+        self.qu, self.qv = np.abs(self.u0) - (A - rc), np.abs(self.v0) - (B - rc)
+        self.pu, self.pv = np.maximum(self.qu, 0.0), np.maximum(self.qv, 0.0)
+        self.L = np.hypot(self.pu, self.pv)
+
+
+def _rr_distance(t: _RRTerms) -> np.ndarray:
+    return t.L + np.minimum(np.maximum(t.qu, t.qv), 0.0) - t.p[5]
 
 
 def _rr_params(x: np.ndarray, slot: bool) -> np.ndarray:
@@ -506,28 +544,31 @@ def _rr_jacobian(pts: np.ndarray, p: np.ndarray) -> np.ndarray:
     On a straight side the distance moves with the normal; on a corner arc with the
     direction from the arc's centre; the half extents move the side (or arc) outward
     only where the point projects beyond the straight part (``q > 0``)."""
-    cx, cy, th, A, B, rc = p
-    c, s = np.cos(th), np.sin(th)
-    dx, dy = pts[:, 0] - cx, pts[:, 1] - cy
-    u0, v0 = dx * c + dy * s, -dx * s + dy * c
-    su, sv = np.where(u0 >= 0, 1.0, -1.0), np.where(v0 >= 0, 1.0, -1.0)
-    qu, qv = np.abs(u0) - (A - rc), np.abs(v0) - (B - rc)
-    pu, pv = np.maximum(qu, 0.0), np.maximum(qv, 0.0)
-    L = np.hypot(pu, pv)
+    return _rr_jacobian_of(_RRTerms(pts, p))
+
+
+def _rr_jacobian_of(t: _RRTerms) -> np.ndarray:
+    """The (n, 6) Jacobian of :func:`_rr_jacobian` (C order)."""
+    return np.ascontiguousarray(_rr_jacobian_rows(t).T)
+
+
+def _rr_jacobian_rows(t: _RRTerms) -> np.ndarray:
+    """The Jacobian transposed, (6, n): one contiguous row per parameter."""
+    c, s, u0, v0, qu, qv, pu, pv, L = t.c, t.s, t.u0, t.v0, t.qu, t.qv, t.pu, t.pv, t.L
     corner = L > 0
     Lc = np.where(corner, L, 1.0)
     # gradient of d with respect to (qu, qv)
     gu = np.where(corner, pu / Lc, (qu >= qv).astype(float))
     gv = np.where(corner, pv / Lc, (qv > qu).astype(float))
-    # q depends on (u0, v0) through |.|; (u0, v0) on (cx, cy, th)
-    du, dv = gu * su, gv * sv
-    J = np.empty((len(pts), 6))
-    J[:, 0] = -(du * c - dv * s)
-    J[:, 1] = -(du * s + dv * c)
-    J[:, 2] = du * v0 - dv * u0
-    J[:, 3] = -gu
-    J[:, 4] = -gv
-    J[:, 5] = gu + gv - 1.0
+    # q depends on (u0, v0) through |.| (the sign of u0, v0); (u0, v0) on (cx, cy, th)
+    du, dv = np.where(u0 >= 0, gu, -gu), np.where(v0 >= 0, gv, -gv)
+    J = np.empty((6, len(u0)))
+    J[0] = -(du * c - dv * s)
+    J[1] = -(du * s + dv * c)
+    J[2] = du * v0 - dv * u0
+    J[3] = -gu
+    J[4] = -gv
+    J[5] = gu + gv - 1.0
     return J
 
 
@@ -543,7 +584,8 @@ def fit_rounded_rect(xy: np.ndarray, *, slot: bool, keep: np.ndarray | None = No
     half circles) on the points ``xy[keep]``.
 
     Minimises the sum of squared signed distances (:func:`rounded_rect_distance`) with
-    ``scipy.optimize.least_squares`` (MINPACK Levenberg-Marquardt, analytic Jacobian
+    MINPACK's Levenberg-Marquardt (``scipy.optimize.leastsq`` with ``least_squares``'
+    ``method='lm'`` settings; analytic Jacobian
     :func:`_rr_jacobian`; the corner radius is ``B (1 + sin phi) / 2``), from ``init``
     (cx, cy, angle, A, B, rc) or ``cv2.minAreaRect`` of the points.  Standard errors
     from the residuals, ``cov = s^2 (J^T J)^-1`` at the solution in
@@ -557,8 +599,9 @@ def fit_rounded_rect(xy: np.ndarray, *, slot: bool, keep: np.ndarray | None = No
     if len(pts) < npar + 2:
         raise FitError(f"need at least {npar + 2} points for a {'slot' if slot else 'rectangle'}, got {len(pts)}")
     p = _rr_solve(pts, _rr_start(pts, init), slot)
-    res = rounded_rect_distance(pts, p)
-    cov6 = _rr_covariance(pts, p, res, slot)
+    terms = _RRTerms(pts, p)
+    res = _rr_distance(terms)
+    cov6 = _rr_covariance(terms, res, slot)
     se = np.sqrt(np.abs(np.diag(cov6)))
     inliers = np.zeros(len(raw), bool)
     inliers[np.flatnonzero(sel)] = True
@@ -599,6 +642,46 @@ def _rr_start(pts: np.ndarray, init: np.ndarray | None) -> tuple[float, ...]:
     return start
 
 
+class _RRModel:
+    """The residuals and Jacobian of a rounded-rectangle fit in the unbounded parameters
+    of :func:`_rr_params`, sharing their box-frame terms at the last point asked for
+    (and the Jacobian at the start, which leastsq's shape check and MINPACK's first
+    step both ask for).  ``jac_rows`` is the Jacobian transposed, (parameters, points):
+    MINPACK's own column-major layout (``col_deriv``), built row by row."""
+
+    def __init__(self, pts: np.ndarray, slot: bool) -> None:
+        self.pts, self.slot = pts, slot
+        self._key, self._terms = None, None
+        self._jkey, self._J = None, None
+
+    def _at(self, x: np.ndarray) -> _RRTerms:
+        key = x.tobytes()
+        if key != self._key:
+            self._key, self._terms = key, _RRTerms(self.pts, _rr_params(x, self.slot))
+        return self._terms
+
+    def fun(self, x: np.ndarray) -> np.ndarray:
+        return _rr_distance(self._at(x))
+
+    def jac_rows(self, x: np.ndarray) -> np.ndarray:
+        key = x.tobytes()
+        if key == self._jkey:
+            return self._J.copy()
+        self._jkey, self._J = key, self._jac_rows(x)
+        return self._J.copy()
+
+    def _jac_rows(self, x: np.ndarray) -> np.ndarray:
+        J6 = _rr_jacobian_rows(self._at(x))
+        J = np.empty((5 if self.slot else 6, J6.shape[1]))
+        J[:4] = J6[:4]
+        if self.slot:
+            J[4] = J6[4] + J6[5]
+        else:
+            J[4] = J6[4] + J6[5] * 0.5 * (1.0 + np.sin(x[5]))
+            J[5] = J6[5] * 0.5 * x[4] * np.cos(x[5])
+        return J
+
+
 def _rr_solve(pts: np.ndarray, start: tuple[float, ...], slot: bool) -> np.ndarray:
     """Levenberg-Marquardt from ``start`` in the unbounded parameters of :func:`_rr_params`;
     returns ``(cx, cy, angle, A, B, rc)`` with ``A >= B``, the angle in [-pi/2, pi/2)
@@ -606,19 +689,17 @@ def _rr_solve(pts: np.ndarray, start: tuple[float, ...], slot: bool) -> np.ndarr
     cx, cy, th, A, B, rc = start
     phi = [] if slot else [np.arcsin(np.clip(2 * rc / B - 1, -_PHI_START_BOUND, _PHI_START_BOUND))]
     x0 = np.array([cx, cy, th, A, B] + phi)
-
-    def fun(x):
-        return rounded_rect_distance(pts, _rr_params(x, slot))
-
-    def jac(x):
-        J6 = _rr_jacobian(pts, _rr_params(x, slot))
-        if slot:
-            return np.column_stack([J6[:, :4], J6[:, 4] + J6[:, 5]])
-        dB = J6[:, 4] + J6[:, 5] * 0.5 * (1.0 + np.sin(x[5]))
-        return np.column_stack([J6[:, :4], dB, J6[:, 5] * 0.5 * x[4] * np.cos(x[5])])
-
-    sol = least_squares(fun, x0, jac=jac, method="lm")
-    cx, cy, th, A, B, rc = _rr_params(sol.x, slot)
+    model = _RRModel(pts, slot)
+    f0 = model.fun(x0)
+    if not np.all(np.isfinite(f0)):  # least_squares' own check
+        raise ValueError("Residuals are not finite in the initial point.")
+    # least_squares(model.fun, x0, jac=model.jac, method="lm").x: the same MINPACK lmder
+    # with least_squares' settings (tolerances 1e-8, at most 100 n evaluations, factor
+    # 100, scaled by the Jacobian), called through leastsq without least_squares'
+    # wrappers, which cost as much as the fit on a few hundred points
+    x = leastsq(model.fun, x0, Dfun=model.jac_rows, full_output=True, col_deriv=True, ftol=1e-8, xtol=1e-8, gtol=1e-8,
+                maxfev=100 * x0.size, factor=100.0, diag=None)[0]
+    cx, cy, th, A, B, rc = _rr_params(x, slot)
     A, B = abs(A), abs(B)
     if B > A:  # keep A along the length
         th, A, B = th + np.pi / 2, B, A
@@ -626,11 +707,11 @@ def _rr_solve(pts: np.ndarray, start: tuple[float, ...], slot: bool) -> np.ndarr
     return np.array([cx, cy, th, A, B, min(abs(rc), B)])
 
 
-def _rr_covariance(pts: np.ndarray, p: np.ndarray, res: np.ndarray, slot: bool) -> np.ndarray:
+def _rr_covariance(terms: _RRTerms, res: np.ndarray, slot: bool) -> np.ndarray:
     """Covariance of ``(cx, cy, angle, length, width, rc)`` from the residuals,
     ``s² (JᵀJ)⁻¹`` (a slot's ``rc = width / 2`` follows the width)."""
     # half extents -> full extents
-    J = _rr_jacobian(pts, p) * np.array([1, 1, 1, 0.5, 0.5, 1])
+    J = _rr_jacobian_of(terms) * np.array([1, 1, 1, 0.5, 0.5, 1])
     if slot:
         J = np.column_stack([J[:, :4], J[:, 4] + 0.5 * J[:, 5]])  # rc = width / 2
     n, k = J.shape

@@ -65,6 +65,7 @@ from .upper_edge import (
     predict_wall_offset,
     wall_offsets_from_contour,
 )
+from .fitting import median  # np.median's value by one partition (a contour's blur)
 
 __all__ = [
     "MeasureOptions",
@@ -648,6 +649,26 @@ def _fill_centres_px(geo: Geometry, items: list[tuple[dict, np.ndarray]]) -> Non
         d["center_px"] = _r6(p)
 
 
+def _median(x: np.ndarray) -> float:
+    """np.median of a 1-D float64 array (NaN for none; ``fitting.median``'s one partition
+    when NaN-free: np.median's machinery costs ~10x that on a hole's few hundred points)."""
+    if not len(x):
+        return float("nan")
+    return float(np.median(x)) if np.isnan(x).any() else median(x)
+
+
+def _unit_rows(v: np.ndarray) -> np.ndarray:
+    """``v`` divided in place by its rows' lengths (at least 1e-12): np.linalg.norm's
+    own sums (``sqrt(add.reduce(v * v))``), without its dispatch."""
+    v /= np.maximum(np.sqrt(np.add.reduce(v * v, axis=1, keepdims=True)), 1e-12)
+    return v
+
+
+def _mean_rows(a: np.ndarray) -> np.ndarray:
+    """``a.mean(axis=0)`` of a non-empty array: np.mean's own sum and division."""
+    return np.add.reduce(a, axis=0) / len(a)
+
+
 def _height_sensitivity(xi, oki, seen, center, plane: PlanePose) -> tuple[np.ndarray, float]:
     """How a circle moves per mm of thickness error: a point taken on the upper face
     moves along its ray, ``-(X - N) / H`` (``N`` the nadir, ``H`` the camera height:
@@ -657,23 +678,20 @@ def _height_sensitivity(xi, oki, seen, center, plane: PlanePose) -> tuple[np.nda
     P = xi[oki]
     d = -(P - plane.nadir_plane_xy()) / plane.camera_height_mm
     d[seen[oki]] = 0.0
-    n = P - center
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    n = _unit_rows(P - center)
     s = np.einsum("ij,ij->i", d, n)
-    return 2.0 * np.mean(s[:, None] * n, axis=0), float(np.mean(s))
+    return 2.0 * _mean_rows(s[:, None] * n), float(np.add.reduce(s) / len(s))
 
 
 def _wall_sensitivity(xi, oki, up_px, m, vis, delta, center, scale) -> tuple[np.ndarray, float]:
     """How a circle moves per unit error of the wall's share w: every visible point
     shifts by -Δ along its material normal (radially)."""
     P_up = up_px[oki]
-    n_img = P_up - P_up.mean(axis=0)
-    n_img /= np.maximum(np.linalg.norm(n_img, axis=1, keepdims=True), 1e-12)
+    n_img = _unit_rows(P_up - _mean_rows(P_up))
     sgn = np.sign(np.einsum("ij,ij->i", m[oki], n_img))
     shift = -np.where(vis[oki], delta[oki], 0.0) * sgn * scale  # mm, along +n
-    n_pl = xi[oki] - center
-    n_pl /= np.maximum(np.linalg.norm(n_pl, axis=1, keepdims=True), 1e-12)
-    return 2.0 * np.mean(shift[:, None] * n_pl, axis=0), float(np.mean(shift))
+    n_pl = _unit_rows(xi[oki] - center)
+    return 2.0 * _mean_rows(shift[:, None] * n_pl), float(np.add.reduce(shift) / len(shift))
 
 
 def _gapped_circle(feats: ContourFeatures, xi: np.ndarray, oki: np.ndarray, ctol: float) -> ContourFeatures:
@@ -714,7 +732,7 @@ def part_features(region: PartRegion, cs: ContourSet, pts: EdgePoints, ue: Upper
         xi, oki = pp.xy[sel], pp.ok[sel]
         sig = ue.sigma[sel][oki]
         contours.append(MeasuredContour(local, kind, ue.upper_px[sel], ue.lower_px[sel], xi, oki, ue.visible[sel],
-                                        float(np.median(sig)) if len(sig) else float("nan"), bool(pts.border[sel].any())))
+                                        _median(sig), bool(pts.border[sel].any())))
         if kind == "outer":
             outer_xy = xi[oki]
         if oki.sum() < MIN_FIT_POINTS:
