@@ -114,3 +114,26 @@ def test_sim_and_core_share_the_target_geometry():
     assert isinstance(asym, TargetSpec) and spec == asym  # the simulator renders the core's one model
     assert spec.object_points_mm()[5].tolist() == [60.0, 20.0]  # row 1, col 1: ((2·1 + 1)·20, 20)
     assert GRID.radii_mm()[0] == 8.0 and GRID.radii_mm()[1] == 5.0
+
+
+@pytest.mark.parametrize("bright", [True, False])
+def test_uneven_light_does_not_shift_the_dot_centres(bright):
+    # The light falls off across the image (Clutter: ±25 % over it). Each dot's edge
+    # fit shares grey levels over the dot; with the dot's median levels the whole dot
+    # moved ~0.012 px down the light's gradient (dark dots toward the dimmer side, white
+    # dots toward the brighter side): a systematic error of each view, half the dots'
+    # RMS, which tilted views turned into a focal-length error (issue 11, white on black).
+    errs = []
+    for seed, (center, tilt, axis) in enumerate([((20.0, -10.0), 10.0, 60.0), ((-60.0, 30.0), 25.0, 150.0)]):
+        img, tr = _scene(GRID, center, tilt, axis, bright=bright, seed=20 + seed)
+        dots = detect_circle_grid(img, 10, 10, polarity="bright" if bright else "dark", origin_dot=True)
+        assert len(dots) == 100
+        by = {(p.row, p.col): np.array(p.ellipse_center_px) for p in tr.points}
+        errs += [np.array(d.center_px) - by[(d.row, d.col)] for d in dots]
+    errs = np.array(errs)
+    mean = errs.mean(axis=0)
+    # the light's gradient here points to -u, -v: the old shift was ~(+0.012, +0.010) px
+    # for dark dots and ~(-0.009, -0.008) px for white ones; the mean of 200 dots' noise
+    # is ~0.002 px
+    assert np.hypot(*mean) < 0.005, mean
+    assert np.sqrt(np.mean(np.sum(errs**2, axis=1))) < 0.04

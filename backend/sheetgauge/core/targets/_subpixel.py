@@ -214,6 +214,7 @@ def refine_edge_model(
     iterations: int = 7,
     fixed: tuple[float, float, float] | None = None,
     shared: bool | np.ndarray = False,
+    light_gradient: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Edge location by fitting the blurred-step model to the raw pixels around each
     point, all points at once (no interpolation, so no pixel-locking).
@@ -230,6 +231,11 @@ def refine_edge_model(
     straight edge's points) only ``δ`` is fitted per point, which lowers its variance;
     ``shared=True`` does that in a second pass with the medians of the first (or, with
     an integer array, the medians within each group of points, e.g. one per edge).
+    ``light_gradient`` (with integer groups, e.g. one per disc of a grid): the shared
+    grey levels also follow the light's gradient across each group, fitted over all the
+    groups at once (:func:`_light_gradient`); without it, uneven light shifts every disc
+    by a few hundredths of a pixel down the gradient (toward the dimmer side for dark
+    discs, toward the brighter side for bright ones).
 
     Returns ``(xy_refined, ok, contrast b, sigma s)``.
     """
@@ -243,7 +249,7 @@ def refine_edge_model(
     p = _initial_step(vals, d, m, sigma0_px, fixed)
     p = _fit_blurred_step(p, vals, d, m, nrm, iterations, fixed is not None)
     if shared is not False and shared is not None and fixed is None:
-        fa, fb, fs, okp = _group_medians(p, cnt, shared, half_px)
+        fa, fb, fs, okp = _group_medians(p, cnt, shared, half_px, xy if light_gradient else None)
         q, ok2, b2, s2 = refine_edge_model(
             img, xy + np.where(okp, p[:, 2], 0.0).clip(-1, 1)[:, None] * nrm, nrm, half_px=half_px,
             tangent_half_px=tangent_half_px, iterations=_SHARED_ITERATIONS, fixed=(fa, fb, fs),
@@ -357,7 +363,7 @@ def _fit_blurred_step(
 
 
 def _group_medians(
-    p: np.ndarray, cnt: np.ndarray, shared: bool | np.ndarray, half_px: float
+    p: np.ndarray, cnt: np.ndarray, shared: bool | np.ndarray, half_px: float, xy: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Per point, the medians of ``a, b, s`` over the good first-pass fits of its group
     (``shared=True``: one group). Returns ``(a, b, s, ok)``; ``ok`` is False for bad
@@ -376,4 +382,59 @@ def _group_medians(
             fa[sel], fb[sel], fs[sel] = med[0], med[1], med[3]
         else:
             okp &= ~sel
+    if xy is not None:
+        f = _light_gradient(xy, p, groups, okp, fa + fb)
+        fa, fb = fa * f, fb * f
     return fa, fb, fs, okp
+
+
+# the light's gradient is fitted only over at least this many groups and good points
+_GRADIENT_MIN_GROUPS = 4
+_GRADIENT_MIN_POINTS = 60
+
+
+def _light_gradient(xy: np.ndarray, p: np.ndarray, groups: np.ndarray, okp: np.ndarray, bright: np.ndarray) -> np.ndarray:
+    """The light's relative variation at each point across its group, ``L(x) / L(c)``
+    (``c`` the group's centroid), for grey levels shared by a group.
+
+    Uneven light multiplies both sides of an edge. Across one disc of a few pixels it is
+    far too weak to fit from the disc's own edge points, but the discs of a grid share
+    one print: the light is the smooth field of their shared bright levels (each group's
+    median ``a + b``), ``ln L`` a quadratic in the image fitted to the groups' centroids
+    (least squares, two passes of 3.5-MAD rejection). Ones where there are too few
+    groups or points to fit it."""
+    ones = np.ones(len(xy))
+    ug = np.unique(groups[okp])
+    if len(ug) < _GRADIENT_MIN_GROUPS or okp.sum() < _GRADIENT_MIN_POINTS:
+        return ones
+    cen = np.array([xy[(groups == g) & okp].mean(axis=0) for g in ug])
+    lev = np.array([bright[np.nonzero((groups == g) & okp)[0][0]] for g in ug])
+    if np.any(lev <= 0):
+        return ones
+    c0 = cen.mean(axis=0)
+    scale = max(float(np.ptp(cen, axis=0).max()), 1.0)
+
+    def design(q):
+        u = (q - c0) / scale
+        return np.column_stack([np.ones(len(u)), u[:, 0], u[:, 1], u[:, 0] ** 2, u[:, 0] * u[:, 1], u[:, 1] ** 2])
+
+    A, y = design(cen), np.log(lev)
+    cols = 6 if len(ug) >= 12 else 3  # a plane only, over a few groups
+    A = A[:, :cols]
+    keep = np.ones(len(y), bool)
+    for _ in range(3):
+        if keep.sum() < cols + 2:
+            return ones
+        coef, *_ = np.linalg.lstsq(A[keep], y[keep], rcond=None)
+        r = y - A @ coef
+        mad = 1.4826 * np.median(np.abs(r[keep] - np.median(r[keep]))) + 1e-12
+        keep = np.abs(r) < 3.5 * mad
+    gpos = np.full(int(groups.max()) + 1, -1)
+    gpos[ug] = np.arange(len(ug))
+    have = okp | (gpos[groups] >= 0)
+    f = ones.copy()
+    k = gpos[groups[have]]
+    ok = k >= 0
+    idx = np.nonzero(have)[0][ok]
+    f[idx] = np.exp(np.clip(design(xy[idx])[:, :cols] @ coef - design(cen[k[ok]])[:, :cols] @ coef, -0.5, 0.5))
+    return f

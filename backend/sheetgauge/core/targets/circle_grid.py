@@ -220,6 +220,7 @@ def _refine_edge_samples(img, P, N, L, Hh, shared: bool, first: bool):
         # after the first pass the edge is within a fraction of a pixel: fewer
         # Gauss-Newton steps (the shared pass re-fits the position anyway)
         q[sel], ok[sel], _, _ = refine_edge_model(img, P[sel], N[sel], half_px=float(hv), shared=L[sel] if shared else False,
+                                                  light_gradient=shared,
                                                   iterations=7 if first or not shared else 3)
     return q, ok
 
