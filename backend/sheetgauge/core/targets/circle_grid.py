@@ -15,7 +15,9 @@ Pipeline
 3. *Centres*: each dot's edge is located to sub-pixel accuracy along the normals of its
    coarse ellipse (Gaussian fit of the grey-level derivative, [Zhang2020] sec. 2) and
    fitted by the Halir–Flusser ellipse ([Geng2016], eqs. 6–7); the dot's centre is the
-   ellipse's centre. (That centre is *not* the projected circle centre under tilt; the
+   ellipse's centre. The edge fit shares each dot's grey levels and blur over its edge
+   points, the levels following the light's gradient fitted over all the grid's dots
+   (docs/measured-facts.md, "Uneven light moves a dot's centre"). (That centre is *not* the projected circle centre under tilt; the
    calibration removes that bias from the fitted conic and the estimated pose.)
 
 Indexing: ``col`` runs along the grid's x axis, ``row`` along its y axis (api-v1). The
