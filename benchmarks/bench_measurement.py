@@ -53,6 +53,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent / "tests" / "core"))
 from _results import md_table, write_section  # noqa: E402
+from _server import live_server  # noqa: E402
 from measure_synth import program_from_sim  # noqa: E402
 
 from reference.distance_mean import distance_mean_edges  # noqa: E402
@@ -158,21 +159,9 @@ def err(dims, nominal, name, where=""):
     return v - nominal[name]
 
 
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as so:
-        so.bind(("127.0.0.1", 0))
-        return so.getsockname()[1]
-
-
 def api_round_trip(img: np.ndarray, n: int = 6, timeout_s: float = 600.0) -> tuple[str, dict]:
     """Start the real server, upload ``img`` as PNG ``n`` times (pixel mode), time each
     round trip. Returns (markdown, figures)."""
-    import os
-    import subprocess
-    import tempfile
-
     import cv2
     import httpx
 
@@ -183,60 +172,29 @@ def api_round_trip(img: np.ndarray, n: int = 6, timeout_s: float = 600.0) -> tup
     for _ in range(3):
         cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
     decode_ms = (time.perf_counter() - t) / 3 * 1e3
-    port = _free_port()
-    key = "bench-admin-key-" + os.urandom(6).hex()
-    with tempfile.TemporaryDirectory(prefix="sg-bench-") as d:
-        env = dict(os.environ, SHEETGAUGE_DATA_DIR=d, SHEETGAUGE_ADMIN_KEY=key, SHEETGAUGE_PORT=str(port),
-                   SHEETGAUGE_HOST="127.0.0.1")
-        # the server's log goes to a file: an unread pipe fills (an access-log line per
-        # poll) and blocks the server
-        log_path = Path(d) / "server.log"
-        log_f = open(log_path, "w")
-        proc = subprocess.Popen([sys.executable, "-m", "sheetgauge", "run"], env=env, stdout=log_f,
-                                stderr=subprocess.STDOUT, text=True)
-        base = f"http://127.0.0.1:{port}/api/v1"
-        try:
-            t0 = time.monotonic()
-            while True:
-                if proc.poll() is not None:
-                    raise RuntimeError(f"server exited: {log_path.read_text()[-2000:]}")
-                try:
-                    if httpx.get(base + "/health", timeout=1.0).status_code == 200:
-                        break
-                except httpx.HTTPError:
-                    pass
-                if time.monotonic() - t0 > 240:  # a loaded 2-core machine: the start takes ~30 s
-                    raise RuntimeError("server did not answer /health within 240 s")
-                time.sleep(0.1)
-            rows, rts, posts, stages = [], [], [], []
-            with httpx.Client(base_url=base, headers={"Authorization": f"Bearer {key}"}, timeout=timeout_s) as c:
-                for k in range(n + 1):  # the first warms the worker up (imports), not counted
-                    t = time.perf_counter()
-                    r = c.post("/measurements", files={"image": ("part.png", png, "image/png")},
-                               data={"calibration_id": "none", "serial_number": f"BENCH-{k}"})
-                    t_post = (time.perf_counter() - t) * 1e3
-                    if r.status_code not in (201, 202):
-                        raise RuntimeError(f"POST /measurements: {r.status_code} {r.text[:300]}")
-                    rec = r.json()
-                    while rec["status"] not in ("done", "failed"):
-                        time.sleep(0.01)
-                        rec = c.get(f"/measurements/{rec['id']}").json()
-                    rt = (time.perf_counter() - t) * 1e3
-                    if rec["status"] != "done":
-                        raise RuntimeError(f"measurement failed: {rec.get('error')}")
-                    if k == 0:
-                        continue
-                    rts.append(rt)
-                    posts.append(t_post)
-                    stages.append(rec.get("timings_ms") or {})
-                    rows.append([str(k), f"{t_post:.0f}", f"{rt:.0f}", f"{(rec.get('timings_ms') or {}).get('total', float('nan')):.0f}"])
-        finally:
-            proc.terminate()
-            try:
-                proc.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-            log_f.close()
+    with live_server() as (base, key):
+        rows, rts, posts, stages = [], [], [], []
+        with httpx.Client(base_url=base, headers={"Authorization": f"Bearer {key}"}, timeout=timeout_s) as c:
+            for k in range(n + 1):  # the first warms the worker up (imports), not counted
+                t = time.perf_counter()
+                r = c.post("/measurements", files={"image": ("part.png", png, "image/png")},
+                           data={"calibration_id": "none", "serial_number": f"BENCH-{k}"})
+                t_post = (time.perf_counter() - t) * 1e3
+                if r.status_code not in (201, 202):
+                    raise RuntimeError(f"POST /measurements: {r.status_code} {r.text[:300]}")
+                rec = r.json()
+                while rec["status"] not in ("done", "failed"):
+                    time.sleep(0.01)
+                    rec = c.get(f"/measurements/{rec['id']}").json()
+                rt = (time.perf_counter() - t) * 1e3
+                if rec["status"] != "done":
+                    raise RuntimeError(f"measurement failed: {rec.get('error')}")
+                if k == 0:
+                    continue
+                rts.append(rt)
+                posts.append(t_post)
+                stages.append(rec.get("timings_ms") or {})
+                rows.append([str(k), f"{t_post:.0f}", f"{rt:.0f}", f"{(rec.get('timings_ms') or {}).get('total', float('nan')):.0f}"])
     keys = [k for k in stages[0] if all(k in s for s in stages)]
     med = {k: float(np.median([s[k] for s in stages])) for k in keys}
     over = [rt - (st_.get("total") or np.nan) for rt, st_ in zip(rts, stages)]
