@@ -409,7 +409,7 @@ def bench_circles(radii=(5, 10, 20, 50, 100, 200), noises=(0.0, 1.0, 2.0, 5.0), 
                     rr = np.hypot(*(ep.xy - c_true).T)
                     ep = ep.subset(np.abs(rr - R) < 1.5)  # the circle's points only
                     c, r, inl = _fit_circle(ep.xy)
-                    # curvature correction (module doc of core.edges): the fitted radius of
+                    # curvature correction (module doc of reference.edges): the fitted radius of
                     # the half-level circle plus sigma^2 / 2R, sigma = median profile blur
                     corr = float(E.curvature_bias_px(np.median(ep.sigma_px[inl]), r))
                     ce.append(np.hypot(*(c - c_true)))
@@ -702,7 +702,7 @@ def main():
     parts.append("### Simulator part image: holes end to end\n\n" + h_text)
     print(h_text, flush=True)
     k_text = bench_contours()
-    parts.append("### Iso-grey contours (core.contours)\n\n" + k_text)
+    parts.append("### Iso-grey contours (reference.contours, the baseline)\n\n" + k_text)
     print(k_text, flush=True)
     s_text, s_res = bench_speed()
     parts.append("### Speed\n\n" + s_text)
@@ -753,7 +753,7 @@ def main():
     gtab = md_table(["goal", "met", "measured"], [[g, "yes" if ok else "**no**", m] for g, ok, m in goals])
     parts.insert(0, "### Goals\n\n" + gtab)
     body = "\n\n".join(parts) + f"\n\n_Total benchmark time {time.perf_counter() - t0:.0f} s._\n"
-    write_section("edges", "Sub-pixel edges (core.edges)", body)
+    write_section("edges", "Sub-pixel edges (benchmarks/reference/edges.py: the baselines)", body)
 
 
 if __name__ == "__main__":
