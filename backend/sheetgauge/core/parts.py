@@ -1154,6 +1154,46 @@ def _datum_frames(part: PartProgram, lines, line_match, A, t):
     return meas, nom, (mb, mc)
 
 
+def _position_dimension(pd, part, fs, feats, circles, match, frames, A, t, model, height, extra, rule) -> Dimension:
+    """A true position (ISO 1101) of the matched hole ``fs[0]`` in the datum frame
+    ``frames`` (measured, nominal, datum lines), with the zone's and each axis's ``u``."""
+    from .datums import position_sensitivity, true_position
+
+    meas_f, nom_f, datum_lines = frames
+    c = A @ fs[0].center + t
+    value, dq = true_position(c, part.hole(pd.refs[0]).center, meas_f, nom_f, scale=model.scale_factor)
+    # per axis: the centre's own error and, with datum edges, theirs where the
+    # hole projects onto them; 2|Δq| has the standard uncertainty 2 u_axis (the
+    # zone diameter of a centre whose 2-D error is normal with σ = u_axis)
+    u2 = float(np.mean(np.square(fs[0].center_se)))
+    if datum_lines is not None:
+        for lf in datum_lines:
+            u2 += lf.position_se(float((fs[0].center - lf.point) @ lf.direction)) ** 2 / 2.0
+    u_axis = math.sqrt(u2)
+    # the calibration's and thickness's share per axis, propagated through the
+    # centre and its datums (core.datums.position_sensitivity); without a
+    # covariance the bound: a scale error moves the centre by its distance from
+    # the origin
+    hs = circle_height_shift(height, feats[0])
+    gp = position_sensitivity(model, fs[0].center, datum_lines, [circles[i][1].center for i in match.values()],
+                              None if hs is None else hs[0])
+    r_o = float(np.hypot(*meas_f.coords(c)))
+    if gp is None:
+        u_zone = 2.0 * model.length(r_o, u_axis)
+        u_dxy = (0.5 * u_zone, 0.5 * u_zone)
+    else:
+        u_zone = 2.0 * model.total(r_o, u_axis, gp / math.sqrt(2.0))  # the mean of the axes' variances
+        # each axis's own: the calibration moves a centre more along one axis of
+        # its frame than the other (the zone's u is their RMS); the edge noise
+        # taken alike on both, the temperature's scale by the coordinate
+        q = meas_f.coords(c)
+        u_dxy = tuple(model.total(abs(float(q[i])), u_axis, gp[i:i + 1]) for i in (0, 1))
+    extra = {**extra, "frame": meas_f.kind, "datums": list(part.datums) if meas_f.kind == "datums" else [],
+             "dx": float(dq[0]), "dy": float(dq[1]), "u_dx": float(u_dxy[0]), "u_dy": float(u_dxy[1])}
+    return Dimension(pd.name, value, pd.kind, feats, pd.nominal, pd.tol_lower, pd.tol_upper, uncertainty=u_zone,
+                     u_fit=2.0 * u_axis, extra=extra, rule=rule)
+
+
 def _check_dimension(pd, part, circles, lines, match, ids, line_match, frames, A, t, model, wall, rule,
                      height=None, more=None) -> Dimension:
     """One program dimension measured from its matched features (``missing`` when a
@@ -1195,41 +1235,7 @@ def _check_dimension(pd, part, circles, lines, match, ids, line_match, frames, A
         hs = [circle_height_shift(height, f) for f in feats]
         g = g_distance(model, fs[0].center, fs[1].center, *(None if h is None else h[0] for h in hs))
     elif pd.kind == "position":
-        from .datums import position_sensitivity, true_position
-
-        meas_f, nom_f, datum_lines = frames
-        c = A @ fs[0].center + t
-        value, dq = true_position(c, part.hole(pd.refs[0]).center, meas_f, nom_f, scale=model.scale_factor)
-        # per axis: the centre's own error and, with datum edges, theirs where the
-        # hole projects onto them; 2|Δq| has the standard uncertainty 2 u_axis (the
-        # zone diameter of a centre whose 2-D error is normal with σ = u_axis)
-        u2 = float(np.mean(np.square(fs[0].center_se)))
-        if datum_lines is not None:
-            for lf in datum_lines:
-                u2 += lf.position_se(float((fs[0].center - lf.point) @ lf.direction)) ** 2 / 2.0
-        u_axis = math.sqrt(u2)
-        # the calibration's and thickness's share per axis, propagated through the
-        # centre and its datums (core.datums.position_sensitivity); without a
-        # covariance the bound: a scale error moves the centre by its distance from
-        # the origin
-        hs = circle_height_shift(height, feats[0])
-        gp = position_sensitivity(model, fs[0].center, datum_lines, [circles[i][1].center for i in match.values()],
-                                  None if hs is None else hs[0])
-        r_o = float(np.hypot(*meas_f.coords(c)))
-        if gp is None:
-            u_zone = 2.0 * model.length(r_o, u_axis)
-            u_dxy = (0.5 * u_zone, 0.5 * u_zone)
-        else:
-            u_zone = 2.0 * model.total(r_o, u_axis, gp / math.sqrt(2.0))  # the mean of the axes' variances
-            # each axis's own: the calibration moves a centre more along one axis of
-            # its frame than the other (the zone's u is their RMS); the edge noise
-            # taken alike on both, the temperature's scale by the coordinate
-            q = meas_f.coords(c)
-            u_dxy = tuple(model.total(abs(float(q[i])), u_axis, gp[i:i + 1]) for i in (0, 1))
-        extra = {**extra, "frame": meas_f.kind, "datums": list(part.datums) if meas_f.kind == "datums" else [],
-                 "dx": float(dq[0]), "dy": float(dq[1]), "u_dx": float(u_dxy[0]), "u_dy": float(u_dxy[1])}
-        return Dimension(pd.name, value, pd.kind, feats, pd.nominal, pd.tol_lower, pd.tol_upper, uncertainty=u_zone,
-                         u_fit=2.0 * u_axis, extra=extra, rule=rule)
+        return _position_dimension(pd, part, fs, feats, circles, match, frames, A, t, model, height, extra, rule)
     elif pd.kind == "line_distance":
         r_ = _line_distance(fl[0], fl[1])
         if r_ is None:
