@@ -22,6 +22,7 @@ from sheetgauge.api.auth import Principal
 from sheetgauge.api.deps import AppState
 from sheetgauge.api.errors import ApiError
 from sheetgauge.core.records import resolve_thickness
+from sheetgauge.gcpause import gc_paused
 from sheetgauge.jobs import lifecycle
 from sheetgauge.store import audit
 from sheetgauge.store.handover import DecodedHandover
@@ -309,7 +310,7 @@ async def wait_for_record(state: AppState, model, record_id: str, timeout_s: flo
     delay = 0.02
 
     def load():
-        with state.sessions() as s:
+        with gc_paused(), state.sessions() as s:  # a done record's JSON: ~10^5 lists (sheetgauge.gcpause)
             return s.get(model, record_id)
 
     try:

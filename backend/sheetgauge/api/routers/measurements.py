@@ -19,6 +19,7 @@ from sheetgauge.api.routers._common import make_router
 from sheetgauge.api.routers.quality import select_series
 from sheetgauge.api.schemas import Measurement as MeasurementSchema
 from sheetgauge.api.textpolicy import NAME_SCHEMA
+from sheetgauge.gcpause import gc_paused
 from sheetgauge.api.schemas import TOLERANCE_CONVENTION, MeasurementPage, ReviewIn, Trend
 from sheetgauge.api.services import (
     THICKNESS_MAX_MM,
@@ -77,8 +78,9 @@ def schema_response(schema, body: dict, status: int = 200, headers: dict | None 
     """``body`` validated by ``schema`` and serialised by it (pydantic-core's JSON: the
     same document as a route's ``response_model`` gives, in a fraction of the time for a
     record of ~10^5 numbers)."""
-    return Response(schema.model_validate(body).model_dump_json(by_alias=True), status_code=status,
-                    media_type="application/json", headers=headers)
+    with gc_paused():  # a record's ~10^5 lists validated into models (sheetgauge.gcpause)
+        data = schema.model_validate(body).model_dump_json(by_alias=True)
+    return Response(data, status_code=status, media_type="application/json", headers=headers)
 
 
 @router.post(
@@ -317,7 +319,8 @@ def _get(session: Session, measurement_id: str) -> Measurement:
 
 @router.get("/measurements/{measurement_id}", response_model=MeasurementSchema, summary="One measurement")
 def get_measurement(measurement_id: IdPath, session: DbSession, _p: AnyRole) -> Response:
-    m = _get(session, measurement_id)
+    with gc_paused():  # the record's JSON parsed (sheetgauge.gcpause)
+        m = _get(session, measurement_id)
     return schema_response(MeasurementSchema, with_reviews(session, measurement_dict(m, job_attempts(session, m.id)), m))
 
 
