@@ -15,6 +15,7 @@ import select
 import signal
 import traceback
 
+from sheetgauge.gcpause import gc_paused
 from sheetgauge.jobs import lifecycle
 from sheetgauge.jobs.errors import domain_error_code
 from sheetgauge.jobs.tasks import TaskContext, TaskError, available_kinds
@@ -37,7 +38,16 @@ def _die_with_parent() -> None:
 
 
 def execute(ctx: TaskContext, claimed: lifecycle.ClaimedJob, kinds: dict) -> str:
-    """Run one claimed job and record its outcome; returns the final status."""
+    """Run one claimed job and record its outcome; returns the final status.
+
+    The cyclic collector is paused for the job (``sheetgauge.gcpause``): its record
+    (~10^5 lists for a large part) is built, stored and dropped without a collection
+    walking it, then, once the job's objects are freed, the collector runs as before."""
+    with gc_paused():
+        return _execute(ctx, claimed, kinds)
+
+
+def _execute(ctx: TaskContext, claimed: lifecycle.ClaimedJob, kinds: dict) -> str:
     task = kinds.get(claimed.kind)
     try:
         if task is None:
