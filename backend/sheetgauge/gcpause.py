@@ -11,8 +11,9 @@ while they are made and runs again afterwards; reference counting still frees ev
 as usual meanwhile.
 
 The pause is process-wide (``gc.disable``) and shared by threads: the collector is
-re-enabled when the last overlapping pause ends, and a chain of overlapping pauses longer
-than ``MAX_PAUSE_S`` ends with one collection, so a busy server never goes without one.
+re-enabled when the last overlapping pause ends, and once the collector has been paused
+for longer than ``MAX_PAUSE_S`` (overlapping pauses of a busy server), the next pause to
+end runs one collection, so a server never goes without one for long.
 """
 
 from __future__ import annotations
@@ -43,11 +44,13 @@ def gc_paused() -> Iterator[None]:
     try:
         yield
     finally:
-        collect = False
         with _lock:
             _depth -= 1
+            now = time.monotonic()
+            collect = now - _since > MAX_PAUSE_S
+            if collect:
+                _since = now  # the next collection is due MAX_PAUSE_S from here
             if _depth == 0 and _reenable:
                 gc.enable()
-                collect = time.monotonic() - _since > MAX_PAUSE_S
         if collect:
             gc.collect()

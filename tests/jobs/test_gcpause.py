@@ -62,3 +62,15 @@ def test_a_long_chain_of_pauses_ends_with_a_collection(monkeypatch):
     with gc_paused():
         pass
     assert calls and gc.isenabled()
+
+
+def test_overlapping_pauses_longer_than_the_limit_still_collect(monkeypatch):
+    calls = []
+    monkeypatch.setattr(gcpause.gc, "collect", lambda *a: calls.append(a) or 0)
+    monkeypatch.setattr(gcpause, "MAX_PAUSE_S", -1.0)
+    with gc_paused():
+        with gc_paused():
+            pass
+        assert calls  # the inner pause ended past the limit: one collection, the outer still holds
+        assert not gc.isenabled()
+    assert gc.isenabled()
