@@ -40,9 +40,12 @@ def _die_with_parent() -> None:
 def execute(ctx: TaskContext, claimed: lifecycle.ClaimedJob, kinds: dict) -> str:
     """Run one claimed job and record its outcome; returns the final status.
 
-    The cyclic collector is paused for the job (``sheetgauge.gcpause``): its record
-    (~10^5 lists for a large part) is built, stored and dropped without a collection
-    walking it, then, once the job's objects are freed, the collector runs as before."""
+    The cyclic collector is paused for a measurement job (``sheetgauge.gcpause``): its
+    record (~10^5 lists for a large part) is built, stored and dropped without a
+    collection walking it, then, once the job's objects are freed, the collector runs as
+    before. Other kinds (a calibration runs for seconds, its record is small) keep it."""
+    if claimed.kind != "measurement":
+        return _execute(ctx, claimed, kinds)
     with gc_paused():
         return _execute(ctx, claimed, kinds)
 
