@@ -19,7 +19,6 @@ from typing import Any
 import numpy as np
 from sqlalchemy.orm import Session, sessionmaker
 
-from sheetgauge.gcpause import gc_paused
 from sheetgauge.settings import Settings
 from sheetgauge.store.handover import DecodedHandover
 from sheetgauge.store.imagefile import decode
@@ -157,8 +156,7 @@ def run_measurement(ctx: TaskContext, record_id: str, params: dict) -> dict:
             options.uncertainty, scale_factor=thermal.factor, scale_factor_rel_u=thermal.rel_u))
     result = measure_part(image, camera=camera, plane=plane, thickness_mm=thickness.value_mm, part=part,
                           options=options, thickness_source=thickness.source)
-    with gc_paused():  # ~10^5 new lists: sheetgauge.gcpause
-        out = jsonable(result.to_dict())
+    out = jsonable(result.to_dict())  # the collector is paused for the whole job (jobs.worker.execute)
     if unknown_cal_u is not None:
         # say so in the record: the calibration's share of every u is a stated default
         note = (f"calibration uncertainty not known ({unknown_cal_u['reason']}); a stated default is used: "
