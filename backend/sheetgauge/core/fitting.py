@@ -41,6 +41,7 @@ __all__ = [
     "fit_rounded_rect",
     "rounded_rect_distance",
     "median",
+    "row_norms",
     "percentile",
 ]
 
@@ -133,6 +134,13 @@ def _points(xy: np.ndarray, n_min: int) -> np.ndarray:
     if len(pts) < n_min:
         raise FitError(f"need at least {n_min} finite points, got {len(pts)}")
     return pts
+
+
+def row_norms(d: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(d, axis=1)`` of an (n, k) array: its own sums,
+    ``sqrt(add.reduce(d * d))``, without its dispatch (which costs more than the sums
+    on a hole's hundred points)."""
+    return np.sqrt(np.add.reduce(d * d, axis=1))
 
 
 def median(x: np.ndarray) -> float:

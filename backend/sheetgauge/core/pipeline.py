@@ -49,7 +49,7 @@ from .camera import CameraModel, PlanePose, project_plane_points
 from .dimensions import Dimension, UncertaintyModel, auto_dimensions
 from .features import CircleFeature, ContourFeatures, RectFeature, SlotFeature, segment_contour
 from .form_checks import slot_rim
-from .fitting import FitError, fit_circle
+from .fitting import FitError, fit_circle, median, row_norms  # median: np.median's value by one partition
 from .records import resolve_thickness
 from .regions import ContourSet, GreyLevels, NoRegionError, PartRegion, RegionError, find_parts, grey_image, grey_levels
 from .thickness import to_plane, to_plane_fast, to_plane_near
@@ -65,7 +65,6 @@ from .upper_edge import (
     predict_wall_offset,
     wall_offsets_from_contour,
 )
-from .fitting import median  # np.median's value by one partition (a contour's blur)
 
 __all__ = [
     "MeasureOptions",
@@ -658,9 +657,8 @@ def _median(x: np.ndarray) -> float:
 
 
 def _unit_rows(v: np.ndarray) -> np.ndarray:
-    """``v`` divided in place by its rows' lengths (at least 1e-12): np.linalg.norm's
-    own sums (``sqrt(add.reduce(v * v))``), without its dispatch."""
-    v /= np.maximum(np.sqrt(np.add.reduce(v * v, axis=1, keepdims=True)), 1e-12)
+    """``v`` divided in place by its rows' lengths (at least 1e-12, ``fitting.row_norms``)."""
+    v /= np.maximum(row_norms(v)[:, None], 1e-12)
     return v
 
 

@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .camera import CameraModel, PlanePose, backproject_to_plane, project_plane_points
-from .fitting import median
+from .fitting import median, row_norms
 
 __all__ = [
     "ProfileFit",
@@ -124,11 +124,6 @@ def _roll_rows(a: np.ndarray, shift: int) -> np.ndarray:
     return np.concatenate([a[-s:], a[:-s]])
 
 
-def _row_norms(d: np.ndarray) -> np.ndarray:
-    """``np.linalg.norm(d, axis=1)``: its own sums, ``sqrt(add.reduce(d * d))``."""
-    return np.sqrt(np.add.reduce(d * d, axis=1))
-
-
 def contour_frame(
     points: np.ndarray, image: np.ndarray | None = None, *, smooth: float = 2.0, k: int = 2, curv_smooth: float = 5.0
 ):
@@ -141,7 +136,7 @@ def contour_frame(
     P = np.asarray(points, dtype=np.float64)
     S = _smooth_closed(P, smooth)
     d = _roll_rows(S, -k) - _roll_rows(S, k)
-    t = d / np.maximum(_row_norms(d)[:, None], 1e-12)
+    t = d / np.maximum(row_norms(d)[:, None], 1e-12)
     m = np.column_stack([-t[:, 1], t[:, 0]])
     if image is not None and len(P):
         a = _sample_nearest(image, P + 1.5 * m)
@@ -154,7 +149,7 @@ def contour_frame(
     kk = max(3 * k, 4)
     S2 = _smooth_closed(P, curv_smooth)
     fwd, bwd = _roll_rows(S2, -kk), _roll_rows(S2, kk)
-    ds = 0.5 * (_row_norms(fwd - S2) + _row_norms(S2 - bwd))
+    ds = 0.5 * (row_norms(fwd - S2) + row_norms(S2 - bwd))
     curv = (fwd - 2 * S2 + bwd) / np.maximum(ds, 1e-9)[:, None] ** 2
     kappa_m = np.einsum("ij,ij->i", curv, m)
     return t, m, kappa_m
