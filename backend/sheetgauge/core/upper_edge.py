@@ -390,6 +390,24 @@ def _solve(y, s, w, delta, two, sigma, G, *, search, iters, sigma_free):
                      kw=dict(search=search, iters=iters, sigma_free=sigma_free))
 
 
+def _profile_pixels(q, m, t, s_lo, s_hi, shape, step, lateral, ns):
+    """The nearest pixel of every sample of the profiles of the points ``q``: ``ns``
+    steps of ``step`` along the normal ``m`` from ``s_lo``, at each ``lateral`` offset
+    along ``t``. Returns ``(ix, iy, ok, inside)``: pixel indices (N, ns, lateral), which
+    samples lie within ``s_hi`` and the image (same shape), which steps lie within
+    ``s_hi`` (N, ns)."""
+    h, w = shape
+    s_nom = s_lo[:, None] + np.arange(ns)[None, :] * step  # (N, ns)
+    inside = s_nom <= s_hi[:, None] + 1e-9
+    L = np.asarray(lateral)[None, None, :]
+    X = q[:, None, None, 0] + s_nom[:, :, None] * m[:, None, None, 0] + L * t[:, None, None, 0]
+    Y = q[:, None, None, 1] + s_nom[:, :, None] * m[:, None, None, 1] + L * t[:, None, None, 1]
+    ix = np.rint(X).astype(np.int64)
+    iy = np.rint(Y).astype(np.int64)
+    ok = (ix >= 0) & (ix < w) & (iy >= 0) & (iy < h) & inside[:, :, None]
+    return ix, iy, ok, inside
+
+
 def _gather_rows(q, m, t, s_lo, s_hi, kappa_m, image, step, lateral, ns):
     """Nearest pixels along each normal: values, exact normal offsets s, weights (``ns``
     samples a row, those beyond ``s_hi`` weighted 0).
@@ -398,15 +416,7 @@ def _gather_rows(q, m, t, s_lo, s_hi, kappa_m, image, step, lateral, ns):
     measured to the curved edge, not to its tangent: ``s - κ l² / 2`` (a hole of
     radius R otherwise reads ~l²/2R small, 0.006 px at R = 26 px)."""
     h, w = image.shape[:2]
-    j = np.arange(ns)[None, :]
-    s_nom = s_lo[:, None] + j * step  # (N, ns)
-    inside = s_nom <= s_hi[:, None] + 1e-9
-    L = np.asarray(lateral)[None, None, :]
-    X = q[:, None, None, 0] + s_nom[:, :, None] * m[:, None, None, 0] + L * t[:, None, None, 0]
-    Y = q[:, None, None, 1] + s_nom[:, :, None] * m[:, None, None, 1] + L * t[:, None, None, 1]
-    ix = np.rint(X).astype(np.int64)
-    iy = np.rint(Y).astype(np.int64)
-    ok = (ix >= 0) & (ix < w) & (iy >= 0) & (iy < h) & inside[:, :, None]
+    ix, iy, ok, inside = _profile_pixels(q, m, t, s_lo, s_hi, (h, w), step, lateral, ns)
     ixc = np.clip(ix, 0, w - 1)
     iyc = np.clip(iy, 0, h - 1)
     iyc *= w
@@ -419,7 +429,7 @@ def _gather_rows(q, m, t, s_lo, s_hi, kappa_m, image, step, lateral, ns):
         lat = dx * t[:, None, None, 0] + dy * t[:, None, None, 1]
         s = s - 0.5 * np.asarray(kappa_m, dtype=np.float64)[:, None, None] * lat * lat
     n = len(q)
-    expected = inside.sum(axis=1) * L.shape[-1]
+    expected = inside.sum(axis=1) * len(lateral)
     # float32 (what the fits use): exact for 8/16-bit greys and the 0/1 weights
     return vals.reshape(n, -1), s.reshape(n, -1).astype(np.float32), ok.reshape(n, -1).astype(np.float32), expected
 
@@ -594,17 +604,11 @@ def _vertex(x: np.ndarray, e: np.ndarray) -> float:
 
 def _distinct_pixels(shape, q, m, t, s_lo, s_hi, step, lateral) -> int:
     """How many distinct pixels the profiles of the points ``q`` sample (as
-    :func:`_gather` picks them: the nearest pixel of each step along the normal and to
-    each side): the independent noise samples a pooled fit over them rests on."""
-    h, w = shape
+    :func:`_gather` picks them, :func:`_profile_pixels`): the independent noise samples a
+    pooled fit over them rests on."""
     ns = int(np.ceil((s_hi - s_lo).max() / step)) + 1
-    s_nom = s_lo[:, None] + np.arange(ns)[None, :] * step
-    inside = (s_nom <= s_hi[:, None] + 1e-9)[:, :, None]
-    L = np.asarray(lateral, dtype=np.float64)[None, None, :]
-    ix = np.rint(q[:, None, None, 0] + s_nom[:, :, None] * m[:, None, None, 0] + L * t[:, None, None, 0]).astype(np.int64)
-    iy = np.rint(q[:, None, None, 1] + s_nom[:, :, None] * m[:, None, None, 1] + L * t[:, None, None, 1]).astype(np.int64)
-    ok = inside & (ix >= 0) & (ix < w) & (iy >= 0) & (iy < h)
-    return int(np.unique((iy * w + ix)[ok]).size)
+    ix, iy, ok, _ = _profile_pixels(q, m, t, s_lo, s_hi, shape, step, lateral, ns)
+    return int(np.unique((iy * shape[1] + ix)[ok]).size)
 
 
 def _vertex_value(x: np.ndarray, e: np.ndarray) -> float:
