@@ -48,7 +48,7 @@ import numpy as np
 from scipy.optimize import linprog
 
 __all__ = ["MinimaxCircle", "minimum_circumscribed_circle", "maximum_inscribed_circle", "circle_by_fit",
-           "LineProfile", "line_profile", "CIRCLE_FITS", "filtered_rim", "minimax_noise_bias", "rim_noise",
+           "LineProfile", "line_profile", "CIRCLE_FITS", "filtered_rim", "minimax_noise_bias", "rim_noise", "rim_angles", "filter_noise_gain",
            "rim_noise_correlation"]
 
 CIRCLE_FITS = ("ls", "mcc", "mic")
@@ -129,6 +129,33 @@ def _trig_basis(t: np.ndarray, K: int) -> np.ndarray:
     return np.column_stack([np.ones_like(t), np.cos(t[:, None] * k), np.sin(t[:, None] * k)])
 
 
+def _rim_residuals(xy, center, radius) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rim points (N, 2), their angles about ``center`` (rad) and their radial
+    residuals from the circle (``center``, ``radius``)."""
+    P = _points(xy)
+    v = P - np.asarray(center, dtype=np.float64)
+    return P, np.arctan2(v[:, 1], v[:, 0]), np.linalg.norm(v, axis=1) - float(radius)
+
+
+def rim_angles(xy, center) -> np.ndarray:
+    """The angles (rad) of the rim points ``xy`` about ``center``."""
+    return _rim_residuals(xy, center, 0.0)[1]
+
+
+def _band_rows(th: np.ndarray, K: int) -> np.ndarray:
+    """The rows of the least-squares Fourier fit to ``2K`` at the angles ``th`` that give
+    the coefficients of harmonics ``K+1 .. 2K`` (cos, then sin): the band just above the
+    filter's cut-off, (2K, N)."""
+    pinv = np.linalg.pinv(_trig_basis(th, 2 * K))  # (4K + 1, N)
+    return pinv[np.r_[1 + K: 1 + 2 * K, 1 + 3 * K: 1 + 4 * K]]
+
+
+def filter_noise_gain(n_points: int, upr: int) -> float:
+    """The standard deviation of a filtered radius per unit point noise: ``sqrt((2K +
+    1) / N)`` for the filter to ``upr`` undulations (:func:`filtered_rim`)."""
+    return float(np.sqrt((2 * _harmonics(n_points, upr) + 1) / n_points))
+
+
 def _linear_minimax(rho: np.ndarray, n: np.ndarray, outer: bool) -> np.ndarray:
     """Per column ``j`` of ``rho`` (samples, draws): ``min_δ max_i (ρ_ij - n_i·δ)``
     (``outer``; else ``max_δ min_i``), one linear programme in ``(δ_j, R_j)`` for all
@@ -154,16 +181,13 @@ def filtered_rim(xy, center, radius, upr: int) -> tuple[np.ndarray, float]:
     at most one harmonic per 8 points), sampled at :data:`_PROFILE_SAMPLES` angles;
     and the filter's noise gain ``sqrt((2K + 1) / N)`` (the standard deviation of a
     filtered radius per unit point noise)."""
-    P = _points(xy)
+    P, th, res = _rim_residuals(xy, center, radius)
     c = np.asarray(center, dtype=np.float64)
-    v = P - c
-    th = np.arctan2(v[:, 1], v[:, 0])
-    res = np.linalg.norm(v, axis=1) - float(radius)
     K = _harmonics(len(P), upr)
     coef, *_ = np.linalg.lstsq(_trig_basis(th, K), res, rcond=None)
     ts = np.linspace(-np.pi, np.pi, _PROFILE_SAMPLES, endpoint=False)
     rs = float(radius) + _trig_basis(ts, K) @ coef
-    return c + rs[:, None] * np.column_stack([np.cos(ts), np.sin(ts)]), float(np.sqrt((2 * K + 1) / len(P)))
+    return c + rs[:, None] * np.column_stack([np.cos(ts), np.sin(ts)]), filter_noise_gain(len(P), upr)
 
 
 def rim_noise(xy, center, radius, upr: int) -> tuple[float, float]:
@@ -176,15 +200,11 @@ def rim_noise(xy, center, radius, upr: int) -> tuple[float, float]:
     correlated and its power at low harmonics is above what the points' scatter says
     (a 60 mm hole on the 8 MP station: about 1.9 times in amplitude); the band next to
     the cut-off measures it where it matters."""
-    P = _points(xy)
-    v = P - np.asarray(center, dtype=np.float64)
-    th = np.arctan2(v[:, 1], v[:, 0])
-    res = np.linalg.norm(v, axis=1) - float(radius)
+    P, th, res = _rim_residuals(xy, center, radius)
     K = _harmonics(len(P), upr)
-    pinv = np.linalg.pinv(_trig_basis(th, 2 * K))  # (4K + 1, N)
-    nxt = np.r_[1 + K: 1 + 2 * K, 1 + 3 * K: 1 + 4 * K]  # the cos and sin of K+1 .. 2K
-    coef = pinv[nxt] @ res
-    var1 = np.sum(pinv[nxt] ** 2, axis=1)
+    band = _band_rows(th, K)
+    coef = band @ res
+    var1 = np.sum(band ** 2, axis=1)
     return float(np.sqrt(np.mean(coef**2 / var1))), float(1.0 / np.sqrt(4.0 * K))
 
 
@@ -218,10 +238,7 @@ def rim_noise_correlation(xy, center, radius, upr: int) -> float:
     lag two ~-0.45: no AR(1))."""
     from scipy.optimize import brentq
 
-    P = _points(xy)
-    v = P - np.asarray(center, dtype=np.float64)
-    th = np.arctan2(v[:, 1], v[:, 0])
-    res = np.linalg.norm(v, axis=1) - float(radius)
+    P, th, res = _rim_residuals(xy, center, radius)
     N = len(P)
     K = _harmonics(N, upr)
     B = _trig_basis(th, 2 * K)
@@ -272,8 +289,7 @@ def minimax_noise_bias(fit: str, angles, sigma: float, upr: int, *, rho: float =
     K = _harmonics(N, upr)
     # the unit AR(1) noise's power at K+1 .. 2K, per unit white: p_k^T R p_k / p_k^T p_k,
     # R_ij = rho^|i-j| (its terms to where rho^j < 1e-9)
-    pinv2 = np.linalg.pinv(_trig_basis(th, 2 * K))
-    p = pinv2[np.r_[1 + K: 1 + 2 * K, 1 + 3 * K: 1 + 4 * K]]
+    p = _band_rows(th, K)
     pp = np.sum(p * p, axis=1)
     acc = pp.copy()
     if rho != 0.0:

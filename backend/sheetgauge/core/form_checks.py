@@ -42,8 +42,8 @@ import numpy as np
 
 from .dimensions import Dimension, UncertaintyModel, g_diameter, g_distance, point_noise, profile_u_cal
 from .features import FORM_UPR
-from .form import (MINIMAX_DRAWS, circle_by_fit, filtered_rim, line_profile, minimax_noise_bias, rim_noise,
-                   rim_noise_correlation)
+from .form import (MINIMAX_DRAWS, circle_by_fit, filter_noise_gain, line_profile, minimax_noise_bias, rim_angles,
+                   rim_noise, rim_noise_correlation)
 
 __all__ = ["check_form_dimension", "refit_circles", "scaled_about_centroid", "SlotRim", "slot_rim", "stadium_gain"]
 
@@ -78,14 +78,14 @@ def refit_circles(fit: str, fits: list, ids: tuple, rims: dict) -> list:
             out.append(f)
             continue
         c, r = circle_by_fit(fit, P, f.center, f.radius, upr=FORM_UPR)
-        v = np.asarray(P, dtype=np.float64) - np.asarray(f.center, dtype=np.float64)
+        th = rim_angles(P, f.center)
         sigma, sigma_rel_se = rim_noise(P, f.center, f.radius, FORM_UPR)
         rho = rim_noise_correlation(P, f.center, f.radius, FORM_UPR)
-        bias, sd = minimax_noise_bias(fit, np.arctan2(v[:, 1], v[:, 0]), sigma, FORM_UPR, rho=rho)
+        bias, sd = minimax_noise_bias(fit, th, sigma, FORM_UPR, rho=rho)
         # the spread, the correction's Monte Carlo error, and its error through the
         # estimated noise level (the bias is proportional to it)
         u_r = math.sqrt(sd * sd * (1.0 + 1.0 / MINIMAX_DRAWS) + (bias * sigma_rel_se) ** 2)
-        s = sigma * filtered_rim(P, f.center, f.radius, FORM_UPR)[1]
+        s = sigma * filter_noise_gain(len(th), FORM_UPR)
         out.append(dataclasses.replace(f, center=np.asarray(c), radius=float(r) - bias, center_se=np.array([s, s]),
                                        radius_se=u_r, cov=np.diag([s * s, s * s, u_r * u_r])))
     return out
