@@ -431,10 +431,8 @@ def _light_gradient(xy: np.ndarray, p: np.ndarray, groups: np.ndarray, okp: np.n
         keep = np.abs(r) < 3.5 * mad
     gpos = np.full(int(groups.max()) + 1, -1)
     gpos[ug] = np.arange(len(ug))
-    have = okp | (gpos[groups] >= 0)
+    k = gpos[groups]  # each point's fitted group, -1 for a group left out
+    idx = np.nonzero(k >= 0)[0]
     f = ones.copy()
-    k = gpos[groups[have]]
-    ok = k >= 0
-    idx = np.nonzero(have)[0][ok]
-    f[idx] = np.exp(np.clip(design(xy[idx])[:, :cols] @ coef - design(cen[k[ok]])[:, :cols] @ coef, -0.5, 0.5))
+    f[idx] = np.exp(np.clip(design(xy[idx])[:, :cols] @ coef - design(cen[k[idx]])[:, :cols] @ coef, -0.5, 0.5))
     return f
