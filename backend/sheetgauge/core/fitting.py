@@ -189,12 +189,11 @@ def fit_circle_algebraic(xy: np.ndarray) -> tuple[np.ndarray, float]:
     ``F = -mean(x² + y²)``; they are solved from sums (no BLAS call: a threaded BLAS
     stalls on a busy machine far longer than these sums take)."""
     pts = _points(xy, 3)
-    n = len(pts)
-    m = np.add.reduce(pts, axis=0) / n  # = pts.mean(axis=0): its own sum and division
+    m = pts.mean(axis=0)
     qx = pts[:, 0] - m[0]
     qy = pts[:, 1] - m[1]
     z = qx * qx + qy * qy
-    s = float(np.sqrt(np.add.reduce(z) / n)) or 1.0
+    s = float(np.sqrt(z.mean())) or 1.0
     qx, qy, z = qx / s, qy / s, z / (s * s)
     sxx, sxy, syy = float(qx @ qx), float(qx @ qy), float(qy @ qy)
     # the scatter's eigenvalues: the smaller one ~0 means collinear points
@@ -206,7 +205,7 @@ def fit_circle_algebraic(xy: np.ndarray) -> tuple[np.ndarray, float]:
     bx, by = -float(qx @ z), -float(qy @ z)
     D = (syy * bx - sxy * by) / det
     E = (sxx * by - sxy * bx) / det
-    F = -float(np.add.reduce(z) / n)
+    F = -float(z.mean())
     c = np.array([-0.5 * D, -0.5 * E])
     r2 = float(c @ c) - F
     if not np.isfinite(r2) or r2 <= 0:
@@ -226,9 +225,8 @@ def _circle_normal(x, y, cx, cy, r):
     ux = dx / d
     uy = dy / d
     res = d - r
-    # (np.add.reduce: ndarray.sum's own reduction, without its Python wrapper)
-    A = (float(ux @ ux), float(ux @ uy), float(np.add.reduce(ux)), float(uy @ uy), float(np.add.reduce(uy)), float(len(d)))
-    b = (float(ux @ res), float(uy @ res), float(np.add.reduce(res)))
+    A = (float(ux @ ux), float(ux @ uy), float(ux.sum()), float(uy @ uy), float(uy.sum()), float(len(d)))
+    b = (float(ux @ res), float(uy @ res), float(res.sum()))
     return res, ux, uy, A, b
 
 
@@ -336,7 +334,7 @@ def fit_circle(
     return CircleFit(
         center=c,
         radius=float(r),
-        rms=float(np.sqrt(np.add.reduce(res**2) / len(res))),  # np.mean's own sum and division
+        rms=float(np.sqrt(np.mean(res**2))),
         roundness=float(res.max() - res.min()),
         center_se=np.sqrt(np.abs(dg[:2])),
         radius_se=float(np.sqrt(abs(dg[2]))),

@@ -662,11 +662,6 @@ def _unit_rows(v: np.ndarray) -> np.ndarray:
     return v
 
 
-def _mean_rows(a: np.ndarray) -> np.ndarray:
-    """``a.mean(axis=0)`` of a non-empty array: np.mean's own sum and division."""
-    return np.add.reduce(a, axis=0) / len(a)
-
-
 def _height_sensitivity(xi, oki, seen, center, plane: PlanePose) -> tuple[np.ndarray, float]:
     """How a circle moves per mm of thickness error: a point taken on the upper face
     moves along its ray, ``-(X - N) / H`` (``N`` the nadir, ``H`` the camera height:
@@ -678,18 +673,18 @@ def _height_sensitivity(xi, oki, seen, center, plane: PlanePose) -> tuple[np.nda
     d[seen[oki]] = 0.0
     n = _unit_rows(P - center)
     s = np.einsum("ij,ij->i", d, n)
-    return 2.0 * _mean_rows(s[:, None] * n), float(np.add.reduce(s) / len(s))
+    return 2.0 * np.mean(s[:, None] * n, axis=0), float(np.mean(s))
 
 
 def _wall_sensitivity(xi, oki, up_px, m, vis, delta, center, scale) -> tuple[np.ndarray, float]:
     """How a circle moves per unit error of the wall's share w: every visible point
     shifts by -Δ along its material normal (radially)."""
     P_up = up_px[oki]
-    n_img = _unit_rows(P_up - _mean_rows(P_up))
+    n_img = _unit_rows(P_up - P_up.mean(axis=0))
     sgn = np.sign(np.einsum("ij,ij->i", m[oki], n_img))
     shift = -np.where(vis[oki], delta[oki], 0.0) * sgn * scale  # mm, along +n
     n_pl = _unit_rows(xi[oki] - center)
-    return 2.0 * _mean_rows(shift[:, None] * n_pl), float(np.add.reduce(shift) / len(shift))
+    return 2.0 * np.mean(shift[:, None] * n_pl, axis=0), float(np.mean(shift))
 
 
 def _gapped_circle(feats: ContourFeatures, xi: np.ndarray, oki: np.ndarray, ctol: float) -> ContourFeatures:
